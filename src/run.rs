@@ -76,6 +76,8 @@ pub struct RunSummary {
     pub linear_iterations: u64,
     pub enthalpy_iterations: u64,
     pub step_retries: u64,
+    /// Metal and vapour volume that left through outflow faces, m³ (the mass errors count it).
+    pub outflow_volume_m3: [f64; 2],
     pub warnings: Vec<String>,
     /// The grains, when the case has `[powder]`.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -296,6 +298,7 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         linear_iterations: sim.totals.linear_iterations,
         enthalpy_iterations: sim.totals.enthalpy_iterations,
         step_retries: sim.totals.retries,
+        outflow_volume_m3: sim.state.outflow_volume,
         warnings: sim.setup.warnings.clone(),
         ray_tracing: sim.setup.laser.as_ref().filter(|l| matches!(l.beam.absorption, crate::laser::SurfaceAbsorption::RayTracing(_))).map(
             |_| {

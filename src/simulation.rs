@@ -38,6 +38,7 @@ pub struct MovingFields {
     pub velocity: [Vec<f64>; 3],
     pub pressure: Vec<f64>,
     pub flux: [Vec<f64>; 3],
+    pub outflow_volume: [f64; 2],
 }
 
 impl MovingFields {
@@ -49,6 +50,7 @@ impl MovingFields {
             velocity: s.velocity.clone(),
             pressure: s.pressure.clone(),
             flux: s.flux.clone(),
+            outflow_volume: s.outflow_volume,
         }
     }
 
@@ -58,6 +60,7 @@ impl MovingFields {
         self.gas.copy_from_slice(&s.gas);
         self.vapor.copy_from_slice(&s.vapor);
         self.pressure.copy_from_slice(&s.pressure);
+        self.outflow_volume = s.outflow_volume;
         for a in 0..3 {
             self.velocity[a].copy_from_slice(&s.velocity[a]);
             self.flux[a].copy_from_slice(&s.flux[a]);
@@ -69,6 +72,7 @@ impl MovingFields {
         s.gas.copy_from_slice(&self.gas);
         s.vapor.copy_from_slice(&self.vapor);
         s.pressure.copy_from_slice(&self.pressure);
+        s.outflow_volume = self.outflow_volume;
         for a in 0..3 {
             s.velocity[a].copy_from_slice(&self.velocity[a]);
             s.flux[a].copy_from_slice(&self.flux[a]);
@@ -564,8 +568,9 @@ impl Simulation {
         let incident = self.last.incident_power;
         let domain_volume = g.cells() as f64 * g.cell_volume();
         let phase_error = |now: f64, then: f64| (now - then) / if then > 0.0 { then } else { domain_volume };
-        let metal_now = self.comm.sum(crate::vof::phase_volume(g, &s.metal));
-        let vapor_now = self.comm.sum(crate::vof::phase_volume(g, &s.vapor));
+        // what left through open faces still counts: the error is of the bookkeeping
+        let metal_now = self.comm.sum(crate::vof::phase_volume(g, &s.metal)) + s.outflow_volume[0];
+        let vapor_now = self.comm.sum(crate::vof::phase_volume(g, &s.vapor)) + s.outflow_volume[1];
         Metrics {
             time_s: s.time,
             step: s.step,

@@ -81,6 +81,8 @@ pub struct State {
     pub pressure: Vec<f64>,
     pub history: MeltHistory,
     pub budget: EnergyBudget,
+    /// Metal and vapour volume that left through open (outflow) faces since t = 0, m³.
+    pub outflow_volume: [f64; 2],
 }
 
 impl State {
@@ -129,6 +131,7 @@ impl State {
                 peak_temperature: g.filled(t0),
             },
             budget: EnergyBudget::default(),
+            outflow_volume: [0.0; 2],
             temperature,
             metal,
             gas,

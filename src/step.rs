@@ -95,12 +95,16 @@ impl Simulation {
             p.fill(t_mid_step, &mut self.state.flux);
             let s = &mut self.state;
             self.last_vof = self.vof.advect(&self.setup.grid, &mut s.metal, &mut s.vapor, &mut s.gas, &s.flux, dt);
+            s.outflow_volume[0] += self.comm.sum(self.last_vof.metal_outflow);
+            s.outflow_volume[1] += self.comm.sum(self.last_vof.vapor_outflow);
             self.timers.add("advection", clock);
         }
         if let Some(flow) = &mut self.flow {
             let clock = Instant::now();
             let s = &mut self.state;
             self.last_vof = self.vof.advect(&self.setup.grid, &mut s.metal, &mut s.vapor, &mut s.gas, &s.flux, dt);
+            s.outflow_volume[0] += self.comm.sum(self.last_vof.metal_outflow);
+            s.outflow_volume[1] += self.comm.sum(self.last_vof.vapor_outflow);
             self.timers.add("advection", clock);
             // (7) Properties (Eq. 1) from the new fractions.
             flow.update_properties(&s.metal, &s.gas, &s.vapor);

@@ -311,6 +311,13 @@ fn verification_static_drop() {
     assert_case_passes("static-drop");
 }
 
+/// Outflow faces: a hydrostatic column under an open top stays at rest with p = 0 on the
+/// face; a slab falling freely leaves through an open bottom with its volume accounted for.
+#[test]
+fn verification_open_boundaries() {
+    assert_case_passes("open-boundaries");
+}
+
 /// A capillary wave at λ/h = 32 against Prosperetti's exact amplitude: largest deviation
 /// below 5 % of a₀ over t ω₀ ≤ 25 (measured: 1.7 %).
 #[test]

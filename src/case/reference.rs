@@ -24,7 +24,7 @@ pub const KEYS: &[KeyDoc] = &[
     k("domain.size", "m", "required", "> 0 each, whole multiples of `cell`", "Box [0, size] along x, y, z. size[1] = cell makes a 2D run (one cell thick, periodic in y; the beam is then its central x-z plane, uniform along y)."),
     k("domain.cell", "m", "required", "> 0, <= smallest size", "Edge of the cubic cells."),
     k("domain.substrate_top", "m", "0", "0 .. size[2]", "Solid metal fills z < substrate_top at t = 0; gas above."),
-    k("boundaries.x_min", "", "\"wall\" (\"periodic\" on a one-cell axis)", "\"wall\", \"slip\", \"outflow\", \"periodic\", \"symmetry\"", "Kind of the face. Thermally every kind is adiabatic unless [boundaries.temperature] fixes it; periodic faces come in pairs. For the flow: wall = no-slip, slip and symmetry = free-slip, outflow is not available yet (refused with physics.flow). DEM walls are the faces of kind wall."),
+    k("boundaries.x_min", "", "\"wall\" (\"periodic\" on a one-cell axis)", "\"wall\", \"slip\", \"outflow\", \"periodic\", \"symmetry\"", "Kind of the face. Thermally every kind is adiabatic unless [boundaries.temperature] fixes it; periodic faces come in pairs. For the flow: wall = no-slip, slip and symmetry = free-slip, outflow = open (pressure 0 on the face, zero normal gradient of the velocity; what leaves is counted in the mass errors and summary.json's outflow_volume_m3; only ambient gas flows in). DEM walls are the faces of kind wall; grains crossing an outflow face are removed."),
     k("boundaries.x_max", "", "as x_min", "as x_min", "Kind of the x_max face."),
     k("boundaries.y_min", "", "as x_min", "as x_min", "Kind of the y_min face."),
     k("boundaries.y_max", "", "as x_min", "as x_min", "Kind of the y_max face."),

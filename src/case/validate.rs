@@ -192,15 +192,6 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
         );
     }
     if ph.flow {
-        for (f, kind) in Face::ALL.iter().zip(case.boundaries.kinds()) {
-            if kind == Some(FaceKind::Outflow) {
-                cx.fail(
-                    &["boundaries", f.name()],
-                    "\"outflow\"",
-                    "outflow faces are not part of this build's flow solver yet: use \"wall\", \"slip\", \"symmetry\" or \"periodic\"",
-                );
-            }
-        }
         for (a, g) in ph.gravity.iter().enumerate() {
             if !g.is_finite() {
                 cx.fail(&["physics", "gravity"], format!("{:?}", ph.gravity), format!("component {a} must be a finite number in m/s^2"));

@@ -95,6 +95,11 @@ pub struct FlowSolver {
     comps: Vec<Component>,
     /// Whether every face is closed (the pressure is then defined up to a constant).
     closed: bool,
+    /// Which faces (x_min … z_max) are open: outflow faces, where the pressure is fixed to
+    /// zero and the normal velocity is free.
+    open: [bool; 6],
+    /// The step of the last pressure operator, s.
+    dt: f64,
 }
 
 impl FlowSolver {
@@ -121,7 +126,8 @@ impl FlowSolver {
         }
         let coupled = [0, 1, 2].map(|b| grid.periodic[b] && grid.n[b] > 1);
         let pg = Grid::new(grid.n, grid.cell, grid.origin, coupled, grid.halo);
-        let closed = params.faces.iter().all(|f| !matches!(f, FaceKind::Outflow));
+        let open = params.faces.map(|f| f == FaceKind::Outflow);
+        let closed = !open.iter().any(|&o| o);
         FlowSolver {
             rho: grid.zeros(),
             mu: grid.zeros(),
@@ -133,6 +139,8 @@ impl FlowSolver {
             p_rhs: grid.zeros(),
             comps,
             closed,
+            open,
+            dt: 0.0,
             grid: pg,
             params,
             props,
@@ -269,17 +277,22 @@ impl FlowSolver {
                 continue;
             }
             if q[b] < 0 || q[b] > max {
-                if b == a {
-                    return 0.0; // beyond the normal boundary face: closed
-                }
                 let face = if q[b] < 0 { 2 * b } else { 2 * b + 1 };
-                sign *= match self.params.faces[face] {
-                    FaceKind::Wall => -1.0,
-                    _ => 1.0,
-                };
-                q[b] = if q[b] < 0 { -q[b] - 1 } else { 2 * max - q[b] + 1 };
+                if b == a {
+                    if !self.open[face] {
+                        return 0.0; // beyond a closed normal boundary face
+                    }
+                    // beyond an open face: zero gradient, the boundary face's own value
+                    q[b] = if q[b] < 0 { 0 } else { nb };
+                } else {
+                    sign *= match self.params.faces[face] {
+                        FaceKind::Wall => -1.0,
+                        _ => 1.0,
+                    };
+                    q[b] = if q[b] < 0 { -q[b] - 1 } else { 2 * max - q[b] + 1 };
+                }
             }
-            if b == a && (q[b] == 0 || q[b] == nb) {
+            if b == a && ((q[b] == 0 && !self.open[2 * b]) || (q[b] == nb && !self.open[2 * b + 1])) {
                 return 0.0; // on a closed normal boundary face
             }
         }
@@ -449,9 +462,13 @@ impl FlowSolver {
                                     unsafe { *arr.at(c) = coef as f32 };
                                 }
                             } else if b == a {
-                                // the neighbour is the closed boundary face: Dirichlet u = 0 a
-                                // whole cell away
-                                diag += coef;
+                                // the neighbour is the boundary face: on a closed face
+                                // Dirichlet u = 0 a whole cell away; on an open face zero
+                                // gradient (no coupling)
+                                let face = if dir < 0 { 2 * b } else { 2 * b + 1 };
+                                if !this.open[face] {
+                                    diag += coef;
+                                }
                             } else {
                                 // tangential ghost beyond a wall (no-slip: Dirichlet 0 half a
                                 // cell away) or slip/symmetry (no shear)
@@ -512,14 +529,30 @@ impl FlowSolver {
         if g.periodic[a] {
             copy_periodic_faces(g, &mut velocity[a], a);
         } else {
+            // Boundary faces normal to a: zero on closed faces; on open faces the old
+            // velocity plus gravity, with Δt/ρ of the inner cell as the pressure's boundary
+            // coefficient holds it (so a hydrostatic column under an open face stays at
+            // rest). Viscosity and advection of the normal component vanish there (zero
+            // gradient).
+            let (open_lo, open_hi) = (self.open[2 * a], self.open[2 * a + 1]);
             for k in 0..n[2] {
                 for j in 0..n[1] {
                     for i in 0..n[0] {
                         let ijk = [i, j, k];
                         if ijk[a] == 0 {
                             let c = g.idx(i, j, k);
-                            velocity[a][c] = 0.0;
-                            velocity[a][c + n[a] * s[a]] = 0.0;
+                            let hi = c + n[a] * s[a];
+                            let inner_hi = hi - s[a];
+                            velocity[a][c] = if open_lo {
+                                velocity[a][c] + self.open_dt_over_rho(c) * self.rho[c] * self.params.gravity[a]
+                            } else {
+                                0.0
+                            };
+                            velocity[a][hi] = if open_hi {
+                                velocity[a][hi] + self.open_dt_over_rho(inner_hi) * self.rho[inner_hi] * self.params.gravity[a]
+                            } else {
+                                0.0
+                            };
                         }
                     }
                 }
@@ -532,9 +565,20 @@ impl FlowSolver {
         stats
     }
 
+    /// Δt/ρ at an open boundary face of inner cell `c`, s m³/kg, as the pressure operator
+    /// holds it: its boundary coefficient 2Δt h/ρ_c (the face is half a cell away), rounded
+    /// to single precision like every coefficient.
+    fn open_dt_over_rho(&self, c: usize) -> f64 {
+        let h = self.grid.cell;
+        ((2.0 * self.dt * h / self.rho[c]) as f32) as f64 / (2.0 * h)
+    }
+
     /// The pressure operator Σ_f (Δt h/ρ_f)(φ_c − φ_nb): its face coefficients Δt h/ρ_f also
     /// give the predictor's face accelerations, so that pressure and face forces balance.
+    /// On open faces p = 0 at the face, half a cell from the centre: 2Δt h/ρ_c on the diagonal.
     fn pressure_operator(&mut self, dt: f64) {
+        self.dt = dt;
+        let open = self.open;
         let g = &self.grid;
         let n = g.n;
         let s = g.stride();
@@ -553,8 +597,17 @@ impl FlowSolver {
                 for i in 0..n[0] {
                     let ijk = [i, j, k];
                     let c = g.idx(i, j, k);
+                    let mut boundary = 0.0f64;
+                    for a in 0..3 {
+                        if n[a] > 1 || !g.periodic[a] {
+                            let on_lo = ijk[a] == 0 && open[2 * a];
+                            let on_hi = ijk[a] + 1 == n[a] && open[2 * a + 1];
+                            let count = on_lo as u32 + on_hi as u32;
+                            boundary += count as f64 * ((2.0 * dt * h / rho[c]) as f32) as f64;
+                        }
+                    }
                     // SAFETY: entry c belongs to plane k, written by this task only.
-                    unsafe { *p.0.at(c) = 0.0 };
+                    unsafe { *p.0.at(c) = boundary as f32 };
                     for a in 0..3 {
                         let open = (ijk[a] > 0 || g.periodic[a]) && n[a] > 1;
                         let coef = if open {
@@ -660,6 +713,26 @@ impl FlowSolver {
                         // Δt/ρ_f exactly as the operator holds it (f32), so that the corrected
                         // divergence is the solver's residual and the face forces balance
                         velocity[a][c] -= coef[c] as f64 / (h * h) * (phi[c] - phi[l]);
+                    }
+                }
+            }
+            // open faces: p = 0 at the face, half a cell from the inner centre
+            if !g.periodic[a] && (self.open[2 * a] || self.open[2 * a + 1]) {
+                let (b1, b2) = [(1, 2), (0, 2), (0, 1)][a];
+                for q2 in 0..n[b2] {
+                    for q1 in 0..n[b1] {
+                        let mut ijk = [0; 3];
+                        ijk[b1] = q1;
+                        ijk[b2] = q2;
+                        let lo = g.idx(ijk[0], ijk[1], ijk[2]);
+                        let hi_face = lo + n[a] * s[a];
+                        let hi_cell = hi_face - s[a];
+                        if self.open[2 * a] {
+                            velocity[a][lo] -= 2.0 * self.open_dt_over_rho(lo) / h * phi[lo];
+                        }
+                        if self.open[2 * a + 1] {
+                            velocity[a][hi_face] += 2.0 * self.open_dt_over_rho(hi_cell) / h * phi[hi_cell];
+                        }
                     }
                 }
             }

@@ -354,11 +354,11 @@ mod timing {
     use crate::comm::Serial;
 
     /// Manual timing of the solver's passes on the 100³ bench operator:
-    /// `cargo test --release --lib timing -- --ignored --nocapture`.
+    /// `cargo test --release --lib timing -- --ignored --nocapture` (`KH_N=60` for another size).
     #[test]
     #[ignore]
     fn pass_timings() {
-        let n = 100;
+        let n: usize = std::env::var("KH_N").ok().and_then(|v| v.parse().ok()).unwrap_or(100);
         let grid = Grid::new([n, n, n], 1e-5, [0.0; 3], [false; 3], 2);
         let mut op = Stencil7::zeros(&grid);
         let mut b = grid.zeros();

@@ -49,6 +49,11 @@ pub const CASES: &[CaseDef] = &[
         run: dam_break,
     },
     CaseDef {
+        name: "open-boundaries",
+        about: "outflow faces: hydrostatic column under an open top, free fall of a slab out through an open bottom",
+        run: open_boundaries,
+    },
+    CaseDef {
         name: "hertz-impact",
         about: "DEM: undamped Hertz impacts, sphere-sphere and sphere-wall (contact time, overlap)",
         run: super::dem::hertz_impact,
@@ -499,6 +504,135 @@ fn dam_break(size: Size, plots: Option<&Path>) -> Result<Outcome, String> {
             &[("Martin & Moyce 1952", reference.clone())],
         )
     }));
+    Ok(out)
+}
+
+/// A 2D column (one periodic cell along y) of water (1000 kg/m³) under air (1.2 kg/m³),
+/// 8 × 32 cells of 1 cm, gravity −9.81 m/s² along z, without surface tension. `hydrostatic`:
+/// side walls, closed bottom, open top, water up to z = 0.15 m (on a cell face).
+/// Otherwise: x periodic, bottom and top open, a water slab 0.1 ≤ z ≤ 0.2 m falling freely
+/// for 175 steps of exactly 1 ms.
+pub fn open_column_case(hydrostatic: bool) -> String {
+    let (x_faces, z_min, region, end) = if hydrostatic {
+        ("\"wall\"", "\"wall\"", "min = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 0.15]", 0.05)
+    } else {
+        ("\"periodic\"", "\"outflow\"", "min = [-1.0, -1.0, 0.1]\nmax = [1.0, 1.0, 0.2]", 0.175)
+    };
+    format!(
+        r#"title = "open boundaries: {what}"
+[domain]
+size = [0.08, 0.01, 0.32]
+cell = 0.01
+[boundaries]
+x_min = {x_faces}
+x_max = {x_faces}
+y_min = "periodic"
+y_max = "periodic"
+z_min = {z_min}
+z_max = "outflow"
+[time]
+end = {end:e}
+max_dt = 1e-3
+output_every = {every:e}
+max_courant = 0.9
+[[initial.region]]
+shape = "box"
+{region}
+phase = "metal"
+[materials.metal]
+density = 1000.0
+viscosity = 1e-3
+surface_tension = 0.0
+[materials.gas]
+density = 1.2
+viscosity = 1.8e-5
+[vof]
+scheme = "isoadvector"
+[physics]
+thermal = false
+flow = true
+gravity = [0.0, 0.0, -9.81]
+[output]
+fields = false
+plots = false
+"#,
+        what = if hydrostatic { "hydrostatic column" } else { "free fall" },
+        every = end / 5.0
+    )
+}
+
+fn open_boundaries(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    let g_z = 9.81;
+    // (a) Hydrostatic column under an open top: at rest, with p = 0 on the top face and the
+    // discrete hydrostatic pressure exact for an interface on a cell face.
+    let (sim, rows) = simulate("open-boundaries", &open_column_case(true))?;
+    let grid = &sim.setup.grid;
+    let h = grid.cell;
+    let (rho_w, rho_a, depth, height) = (1000.0, 1.2, 0.15, 0.32);
+    let speed = rows.iter().map(|m| m.max_velocity_m_s).fold(0.0, f64::max);
+    let speed_scale = g_z * sim.state.time;
+    out.checks.push(Check::bound(
+        "open-boundaries",
+        "hydrostatic: largest speed / (g t)",
+        "1",
+        0.0,
+        speed / speed_scale,
+        speed / speed_scale,
+        1e-8,
+    ));
+    let bottom = sim.state.pressure[grid.idx(3, 0, 0)];
+    let expected = g_z * (rho_a * (height - depth) + rho_w * (depth - 0.5 * h));
+    out.checks.push(Check::relative("open-boundaries", "hydrostatic: pressure of the bottom cells", "Pa", expected, bottom, 1e-6));
+    let top = sim.state.pressure[grid.idx(3, 0, grid.n[2] - 1)];
+    let expected_top = g_z * rho_a * 0.5 * h;
+    out.checks.push(Check::relative(
+        "open-boundaries",
+        "hydrostatic: pressure of the top cells (p = 0 on the face)",
+        "Pa",
+        expected_top,
+        top,
+        1e-6,
+    ));
+    // (b) Free fall through open faces: every face moves with u = −g t (no pressure), and
+    // the water leaves through the bottom. Step m advects with the velocity after step
+    // m − 1, −g m Δt for m = 0, 1, …: after N steps the slab has fallen g Δt² N(N − 1)/2.
+    let (sim, _) = simulate("open-boundaries", &open_column_case(false))?;
+    let grid = &sim.setup.grid;
+    let steps = sim.state.step as f64;
+    let dt = 1e-3;
+    // the z faces of the column, boundary faces included
+    let mut w: f64 = 0.0;
+    for k in 0..=grid.n[2] {
+        for i in 0..grid.n[0] {
+            w = w.max(sim.state.velocity[2][grid.idx(i, 0, k)].abs());
+        }
+    }
+    // (gravity reaches the faces through Δt/ρ_f as the pressure operator holds it, in single
+    // precision: a relative 6e-8 is the floor)
+    out.checks.push(Check::relative("open-boundaries", "free fall: speed after 175 ms", "m/s", g_z * steps * dt, w, 1e-7));
+    let fallen = g_z * dt * dt * steps * (steps - 1.0) / 2.0;
+    let area = grid.n[0] as f64 * grid.n[1] as f64 * grid.cell * grid.cell;
+    let left = area * (fallen - 0.1).clamp(0.0, 0.1);
+    out.checks.push(Check::relative(
+        "open-boundaries",
+        "free fall: water out through the bottom",
+        "m³",
+        left,
+        sim.state.outflow_volume[0],
+        1e-7,
+    ));
+    let m = sim.metrics();
+    out.checks.push(Check::bound(
+        "open-boundaries",
+        "free fall: volume error (inside + out)",
+        "1",
+        0.0,
+        m.mass_error_metal,
+        m.mass_error_metal.abs(),
+        1e-12,
+    ));
+    out.notes.push(format!("free fall: {} steps, fallen {fallen:.6} m, {:.6e} m³ out", sim.state.step, sim.state.outflow_volume[0]));
     Ok(out)
 }
 

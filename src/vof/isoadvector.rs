@@ -56,6 +56,9 @@ pub struct AdvectionReport {
     pub clipped_volume: f64,
     /// Largest cell Courant number Σ|φ_out| Δt / V.
     pub courant: f64,
+    /// Phase volume that left through open (outflow) boundary faces, m³ (net; what came in
+    /// counts negative — nothing does: inflow through an open face is ambient gas).
+    pub outflow_volume: f64,
 }
 
 impl IsoAdvector {
@@ -78,9 +81,10 @@ impl IsoAdvector {
         let surface_cells = self.reconstruct(grid, alpha, flux);
         self.face_fluxes(grid, alpha, flux, dt);
         let courant = courant(grid, flux, dt);
+        let outflow_volume = super::boundary_outflow(grid, &self.dv);
         let clipped_volume = self.update(grid, alpha, flux, dt);
         grid.fill_zero_gradient_halos(alpha);
-        AdvectionReport { surface_cells, clipped_volume, courant }
+        AdvectionReport { surface_cells, clipped_volume, courant, outflow_volume }
     }
 
     /// Vertex (i, j, k) sits at the low corner of cell (i, j, k); its value is the mean of
@@ -213,10 +217,17 @@ impl IsoAdvector {
                         let at_hi = ijk[a] == n[a];
                         let phi = flux[a][c];
                         let mut value = 0.0;
-                        if phi != 0.0 && !((at_lo || at_hi) && !grid.periodic[a]) {
-                            // the two cells of the face (periodic faces wrap)
-                            let lo = if at_lo { c + (n[a] - 1) * stride[a] } else { c - stride[a] };
-                            let hi = if at_hi { c - (n[a] - 1) * stride[a] } else { c };
+                        // A non-periodic boundary face carries a flux only when it is open
+                        // (outflow): what leaves is the inner cell's phase; what enters is
+                        // ambient gas, so none of this phase.
+                        let open_boundary = (at_lo || at_hi) && !grid.periodic[a];
+                        let inflow = open_boundary && ((at_lo && phi > 0.0) || (at_hi && phi < 0.0));
+                        if phi != 0.0 && !inflow {
+                            // the two cells of the face (periodic faces wrap; on an open face
+                            // the outer one is the halo cell, never the donor)
+                            let wrap = grid.periodic[a];
+                            let lo = if at_lo && wrap { c + (n[a] - 1) * stride[a] } else { c - stride[a] };
+                            let hi = if at_hi && wrap { c - (n[a] - 1) * stride[a] } else { c };
                             let (up, x_face) = if phi > 0.0 { (lo, h) } else { (hi, 0.0) };
                             value = if this.surface[up] {
                                 let q = [this.q[0][up], this.q[1][up], this.q[2][up]];

@@ -37,6 +37,9 @@ pub struct VofReport {
     pub vapor_clipped: f64,
     /// Surface cells of the metal.
     pub metal_surface_cells: usize,
+    /// Volumes that left through open (outflow) boundary faces, m³.
+    pub metal_outflow: f64,
+    pub vapor_outflow: f64,
 }
 
 /// Advection scratch space and scheme choice.
@@ -73,8 +76,11 @@ impl Vof {
             let r = self.iso.step(grid, metal, flux, dt);
             report.metal_clipped = r.clipped_volume;
             report.metal_surface_cells = r.surface_cells;
+            report.metal_outflow = r.outflow_volume;
         } else {
-            report.metal_clipped = self.mules.step(grid, metal, flux, dt, None).1;
+            let r = self.mules.step(grid, metal, flux, dt, None);
+            report.metal_clipped = r.clipped_volume;
+            report.metal_outflow = r.outflow_volume;
         }
         // the vapour: only where there is some
         let any_vapor = grid.max(vapor) > 0.0;
@@ -88,12 +94,16 @@ impl Vof {
                 *u = (1.0 - m).max(0.0);
             }
             if vapor_geometric {
-                report.vapor_clipped = self.iso.step(grid, vapor, flux, dt).clipped_volume;
+                let r = self.iso.step(grid, vapor, flux, dt);
+                report.vapor_clipped = r.clipped_volume;
+                report.vapor_outflow = r.outflow_volume;
                 // keep within the space left by the metal, passing overshoots on
                 report.vapor_clipped += mules::restore_bounds(grid, vapor, Some(&self.upper));
                 grid.fill_zero_gradient_halos(vapor);
             } else {
-                report.vapor_clipped = self.mules.step(grid, vapor, flux, dt, Some(&self.upper)).1;
+                let r = self.mules.step(grid, vapor, flux, dt, Some(&self.upper));
+                report.vapor_clipped = r.clipped_volume;
+                report.vapor_outflow = r.outflow_volume;
             }
         }
         for ((g, m), v) in gas.iter_mut().zip(metal.iter()).zip(vapor.iter()) {
@@ -101,6 +111,31 @@ impl Vof {
         }
         report
     }
+}
+
+/// Net phase volume out through the non-periodic boundary faces, m³, from the face volumes
+/// `dv` of a step (m³, positive along +axis). Closed faces carry no flux, so this is what
+/// the open (outflow) faces let out.
+pub fn boundary_outflow(grid: &Grid, dv: &[Vec<f64>; 3]) -> f64 {
+    let n = grid.n;
+    let s = grid.stride();
+    let mut out = 0.0;
+    for a in 0..3 {
+        if grid.periodic[a] {
+            continue;
+        }
+        let (b1, b2) = [(1, 2), (0, 2), (0, 1)][a];
+        for q2 in 0..n[b2] {
+            for q1 in 0..n[b1] {
+                let mut ijk = [0; 3];
+                ijk[b1] = q1;
+                ijk[b2] = q2;
+                let low = grid.idx(ijk[0], ijk[1], ijk[2]);
+                out += dv[a][low + n[a] * s[a]] - dv[a][low];
+            }
+        }
+    }
+    out
 }
 
 /// Volume of a phase in the interior cells, m³.
@@ -205,6 +240,43 @@ mod tests {
         let (dm, dv, _, geometric) = three_phase_run(Scheme::IsoAdvector, 0.8);
         assert_eq!(geometric, (true, true));
         assert!(dm.abs() < 1e-12 && dv.abs() < 1e-12, "metal {dm:e}, vapour {dv:e}");
+    }
+
+    /// A metal sphere (isoAdvector) and a vapour sphere (MULES) carried by a uniform flow out
+    /// through the open high-x face of a box: what is inside plus what the reports say left
+    /// is the initial volume, all of it leaves, and nothing but gas comes in at the low face.
+    #[test]
+    fn phases_leave_through_open_faces_and_are_accounted_for() {
+        let n = 20;
+        let g = Grid::new([n, n, n], 1.0 / n as f64, [0.0; 3], [false; 3], 2);
+        let (mut m, mut ga, mut v, mut t) = (g.zeros(), g.filled(1.0), g.zeros(), g.zeros());
+        let regions = [
+            Region { shape: Shape::Sphere { center: [0.7, 0.3, 0.5], radius: 0.15 }, phase: Phase::Metal, temperature: None },
+            Region { shape: Shape::Sphere { center: [0.7, 0.7, 0.5], radius: 0.15 }, phase: Phase::Vapor, temperature: None },
+        ];
+        apply_regions(&g, &regions, &mut m, &mut ga, &mut v, &mut t);
+        let (m0, v0) = (phase_volume(&g, &m), phase_volume(&g, &v));
+        let mut flux = [g.zeros(), g.zeros(), g.zeros()];
+        // along x only: the y and z boundary faces carry nothing
+        PrescribedFlow::Uniform { velocity: [1.0, 0.0, 0.0] }.face_fluxes(&g, 0.0, &mut flux);
+        let mut vof = Vof::new(&g, Scheme::Auto);
+        let (mut m_out, mut v_out) = (0.0, 0.0);
+        let dt = 0.7 / n as f64;
+        for step in 0..40 {
+            // metal at Co = 0.7 by isoAdvector; the vapour always by MULES
+            let r = vof.advect(&g, &mut m, &mut v, &mut ga, &flux, dt);
+            assert!(r.metal_geometric && !r.vapor_geometric);
+            m_out += r.metal_outflow;
+            v_out += r.vapor_outflow;
+            let (dm, dv) = (phase_volume(&g, &m) + m_out - m0, phase_volume(&g, &v) + v_out - v0);
+            assert!(dm.abs() < 1e-12 * m0 && dv.abs() < 1e-12 * v0, "step {step}: metal {dm:e}, vapour {dv:e}");
+            for c in (0..n).flat_map(|k| (0..n).map(move |j| (j, k))).map(|(j, k)| g.idx(0, j, k)) {
+                assert!(m[c] == 0.0 && v[c] < 1e-14, "step {step}: inflow cell has metal {} vapour {}", m[c], v[c]);
+            }
+        }
+        // the spheres started within 0.45 of the open face and moved 1.4
+        assert!(phase_volume(&g, &m) < 1e-12 * m0 && phase_volume(&g, &v) < 1e-6 * v0, "{} {}", phase_volume(&g, &m), phase_volume(&g, &v));
+        assert!((m_out / m0 - 1.0).abs() < 1e-12, "{}", m_out / m0);
     }
 }
 

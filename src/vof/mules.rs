@@ -39,21 +39,25 @@ impl Mules {
     }
 
     /// Advances `alpha` by `dt` (s) with face fluxes `flux` (m³/s); `upper` gives the upper
-    /// bound of each cell (None: 1). Returns (sub-steps, volume clipped, m³).
-    pub fn step(&mut self, grid: &Grid, alpha: &mut [f64], flux: &[Vec<f64>; 3], dt: f64, upper: Option<&[f64]>) -> (usize, f64) {
+    /// bound of each cell (None: 1). Open (outflow) boundary faces let the phase out upwind
+    /// and let only ambient gas in.
+    pub fn step(&mut self, grid: &Grid, alpha: &mut [f64], flux: &[Vec<f64>; 3], dt: f64, upper: Option<&[f64]>) -> MulesReport {
         let co = super::isoadvector::courant(grid, flux, dt);
         let subs = ((co / SUB_COURANT).ceil() as usize).max(1);
         let tau = dt / subs as f64;
-        let mut clipped = 0.0;
+        let mut report = MulesReport { sub_steps: subs, ..Default::default() };
         for _ in 0..subs {
             grid.fill_zero_gradient_halos(alpha);
-            clipped += self.sub_step(grid, alpha, flux, tau, upper);
+            let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper);
+            report.clipped_volume += clipped;
+            report.outflow_volume += outflow;
         }
         grid.fill_zero_gradient_halos(alpha);
-        (subs, clipped)
+        report
     }
 
-    fn sub_step(&mut self, grid: &Grid, alpha: &mut [f64], flux: &[Vec<f64>; 3], tau: f64, upper: Option<&[f64]>) -> f64 {
+    /// One bounded sub-step; returns (volume clipped, volume out through open faces), m³.
+    fn sub_step(&mut self, grid: &Grid, alpha: &mut [f64], flux: &[Vec<f64>; 3], tau: f64, upper: Option<&[f64]>) -> (f64, f64) {
         let n = grid.n;
         let s = grid.stride();
         let vol = grid.cell_volume();
@@ -103,46 +107,59 @@ impl Mules {
         let low = SharedMut(self.low.as_mut_ptr());
         let (rp, rm) = (SharedMut(self.r_plus.as_mut_ptr()), SharedMut(self.r_minus.as_mut_ptr()));
         let this_anti = &self.anti;
-        (0..n[2]).into_par_iter().for_each(|k| {
-            for j in 0..n[1] {
-                for c in grid.row(j, k) {
-                    let mut net_low = 0.0;
-                    let (mut p_plus, mut p_minus) = (0.0, 0.0);
-                    let (mut lo_b, mut hi_b) = (alpha_ro[c], alpha_ro[c]);
-                    for a in 0..3 {
-                        for (face, sign, nb) in [(c, 1.0, c.wrapping_sub(s[a])), (c + s[a], -1.0, c + s[a])] {
-                            // sign: +1 for the low face (positive flux enters), −1 for the high face
-                            let phi = flux[a][face];
-                            let nb_alpha = alpha_ro[nb];
-                            let up = if (phi > 0.0) == (sign > 0.0) { nb_alpha } else { alpha_ro[c] };
-                            net_low += sign * phi * up;
-                            let anti_in = sign * this_anti[a][face];
-                            if anti_in > 0.0 {
-                                p_plus += anti_in;
-                            } else {
-                                p_minus -= anti_in;
-                            }
-                            if phi != 0.0 {
-                                lo_b = lo_b.min(nb_alpha);
-                                hi_b = hi_b.max(nb_alpha);
+        let outflow: f64 = (0..n[2])
+            .into_par_iter()
+            .map(|k| {
+                let mut out = 0.0;
+                for j in 0..n[1] {
+                    let row = grid.row(j, k);
+                    for c in row.clone() {
+                        let ijk = [c - row.start, j, k];
+                        let mut net_low = 0.0;
+                        let (mut p_plus, mut p_minus) = (0.0, 0.0);
+                        let (mut lo_b, mut hi_b) = (alpha_ro[c], alpha_ro[c]);
+                        for a in 0..3 {
+                            for (face, sign, nb) in [(c, 1.0, c.wrapping_sub(s[a])), (c + s[a], -1.0, c + s[a])] {
+                                // sign: +1 for the low face (positive flux enters), −1 for the high face
+                                let phi = flux[a][face];
+                                let boundary = !grid.periodic[a] && if sign > 0.0 { ijk[a] == 0 } else { ijk[a] + 1 == n[a] };
+                                let entering = (phi > 0.0) == (sign > 0.0);
+                                // through an open boundary face only ambient gas enters
+                                let nb_alpha = if boundary && entering { 0.0 } else { alpha_ro[nb] };
+                                let up = if entering { nb_alpha } else { alpha_ro[c] };
+                                net_low += sign * phi * up;
+                                if boundary {
+                                    out -= sign * phi * up * tau;
+                                }
+                                let anti_in = sign * this_anti[a][face];
+                                if anti_in > 0.0 {
+                                    p_plus += anti_in;
+                                } else {
+                                    p_minus -= anti_in;
+                                }
+                                if phi != 0.0 {
+                                    lo_b = lo_b.min(nb_alpha);
+                                    hi_b = hi_b.max(nb_alpha);
+                                }
                             }
                         }
-                    }
-                    let a_low = alpha_ro[c] + tau / vol * net_low;
-                    let cap = upper.map_or(1.0, |u| u[c]);
-                    let hi_b = hi_b.min(cap);
-                    let lo_b = lo_b.max(0.0);
-                    let q_plus = ((hi_b - a_low) * vol / tau).max(0.0);
-                    let q_minus = ((a_low - lo_b) * vol / tau).max(0.0);
-                    // SAFETY: plane k is written by this task only.
-                    unsafe {
-                        *low.at(c) = a_low;
-                        *rp.at(c) = if p_plus > 0.0 { (q_plus / p_plus).min(1.0) } else { 1.0 };
-                        *rm.at(c) = if p_minus > 0.0 { (q_minus / p_minus).min(1.0) } else { 1.0 };
+                        let a_low = alpha_ro[c] + tau / vol * net_low;
+                        let cap = upper.map_or(1.0, |u| u[c]);
+                        let hi_b = hi_b.min(cap);
+                        let lo_b = lo_b.max(0.0);
+                        let q_plus = ((hi_b - a_low) * vol / tau).max(0.0);
+                        let q_minus = ((a_low - lo_b) * vol / tau).max(0.0);
+                        // SAFETY: plane k is written by this task only.
+                        unsafe {
+                            *low.at(c) = a_low;
+                            *rp.at(c) = if p_plus > 0.0 { (q_plus / p_plus).min(1.0) } else { 1.0 };
+                            *rm.at(c) = if p_minus > 0.0 { (q_minus / p_minus).min(1.0) } else { 1.0 };
+                        }
                     }
                 }
-            }
-        });
+                out
+            })
+            .sum();
         if grid.periodic.iter().any(|&p| p) {
             grid.fill_periodic_halos(&mut self.r_plus);
             grid.fill_periodic_halos(&mut self.r_minus);
@@ -184,8 +201,18 @@ impl Mules {
         // The limiter bounds the antidiffusive part; the upwind part can still overshoot a
         // cell's cap (the vapour's cap 1 − α_metal moves with the metal): pass overshoots
         // and undershoots on to the neighbours, and clip only what is left.
-        restore_bounds(grid, alpha, upper)
+        (restore_bounds(grid, alpha, upper), outflow)
     }
+}
+
+/// What one MULES step did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MulesReport {
+    pub sub_steps: usize,
+    /// Volume clipped by the last-resort bounding, m³ (positive: added).
+    pub clipped_volume: f64,
+    /// Phase volume out through open (outflow) boundary faces, m³.
+    pub outflow_volume: f64,
 }
 
 /// Moves the excess of cells above their cap (`upper`, or 1) to face neighbours with room,
