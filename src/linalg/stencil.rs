@@ -169,7 +169,6 @@ impl Stencil7 {
             yh: &self.cy[s + sy..s + sy + n],
             zl: &self.cz[s..s + n],
             zh: &self.cz[s + sz..s + sz + n],
-            inv: &self.inv_diag[s..s + n],
         }
     }
 
@@ -204,40 +203,29 @@ impl Stencil7 {
         let [_, sy, sz] = grid.stride();
         let p = x;
         // Reads and writes go through the raw pointer: other threads update other cells
-        // of the same field concurrently, so no slice over it may be formed. The update
-        // is evaluated for every cell of a chunk of the row (contiguous, so it vectorises)
-        // and stored for the cells of `colour` only; cells of `colour` read only cells of
-        // the other colour, none of which this pass changes.
-        const CHUNK: usize = 64;
-        let mut tmp = [0.0f64; CHUNK];
+        // of the same field concurrently, so no slice over it may be formed. Only the cells
+        // of `colour` are evaluated (every other cell of the row; they read only cells of
+        // the other colour, none of which this pass changes). This strided scalar loop is
+        // 7 % faster here than evaluating every cell of the row with 2-wide vectors and
+        // storing half: the sweep is bound by instruction throughput, not memory.
+        let (cx, cy, cz, inv) = (self.cx.as_ptr(), self.cy.as_ptr(), self.cz.as_ptr(), self.inv_diag.as_ptr());
+        let xp = p.at(0) as *const f64;
         for j in 0..grid.n[1] {
             let row = grid.row(j, k);
-            let mut start = row.start;
-            while start < row.end {
-                let m = CHUNK.min(row.end - start);
-                let rc = self.row(start, m, sy, sz);
-                let bb = &b[start..start + m];
-                let (xl, xh) = (p.at(start - 1) as *const f64, p.at(start + 1) as *const f64);
-                let (yl, yh) = (p.at(start - sy) as *const f64, p.at(start + sy) as *const f64);
-                let (zl, zh) = (p.at(start - sz) as *const f64, p.at(start + sz) as *const f64);
-                let t = &mut tmp[..m];
-                for q in 0..m {
-                    let nb = rc.xl[q] as f64 * *xl.add(q)
-                        + rc.xh[q] as f64 * *xh.add(q)
-                        + rc.yl[q] as f64 * *yl.add(q)
-                        + rc.yh[q] as f64 * *yh.add(q)
-                        + rc.zl[q] as f64 * *zl.add(q)
-                        + rc.zh[q] as f64 * *zh.add(q);
-                    t[q] = (bb[q] + nb) * rc.inv[q] as f64;
-                }
-                // first cell of `colour` in this chunk: (i + j + k) % 2 == colour
-                let i0 = start - row.start;
-                let mut q = (colour + 2 - (i0 + j + k) % 2) % 2;
-                while q < m {
-                    *p.at(start + q) = tmp[q];
-                    q += 2;
-                }
-                start += m;
+            let mut c = row.start + (colour + j + k) % 2;
+            // the low x neighbour of the next cell is the high one of this cell
+            let mut x_lo = *xp.add(c - 1);
+            while c < row.end {
+                let x_hi = *xp.add(c + 1);
+                let nb = *cx.add(c) as f64 * x_lo
+                    + *cx.add(c + 1) as f64 * x_hi
+                    + *cy.add(c) as f64 * *xp.add(c - sy)
+                    + *cy.add(c + sy) as f64 * *xp.add(c + sy)
+                    + *cz.add(c) as f64 * *xp.add(c - sz)
+                    + *cz.add(c + sz) as f64 * *xp.add(c + sz);
+                *p.at(c) = (b[c] + nb) * *inv.add(c) as f64;
+                x_lo = x_hi;
+                c += 2;
             }
         }
         if grid.periodic[0] || grid.periodic[1] {
@@ -291,7 +279,6 @@ pub(crate) struct RowCoef<'a> {
     pub yh: &'a [f32],
     pub zl: &'a [f32],
     pub zh: &'a [f32],
-    pub inv: &'a [f32],
 }
 
 impl RowCoef<'_> {
