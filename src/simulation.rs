@@ -353,10 +353,15 @@ impl Simulation {
             f
         });
         let moving_before = (flow.is_some() || prescribed.is_some()).then(|| MovingFields::of(&state));
+        let mut vof = Vof::new(&g, setup.scheme);
+        if c.physics.thermal && (flow.is_some() || prescribed.is_some()) {
+            // the energy moves with each phase's face volumes
+            vof.track_face_volumes(&g);
+        }
         Simulation {
             moving_before,
             flow,
-            vof: Vof::new(&g, setup.scheme),
+            vof,
             prescribed,
             courant_rate,
             volumes0,

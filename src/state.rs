@@ -32,12 +32,15 @@ pub struct EnergyBudget {
     pub surface_loss: f64,
     /// Net conduction into the domain through fixed-temperature faces, J.
     pub boundary_inflow: f64,
+    /// Enthalpy carried out by the flow through open (outflow) faces, net, J.
+    pub advected_out: f64,
 }
 
 impl EnergyBudget {
-    /// Energy lost from the domain: surface losses plus net conduction out, J.
+    /// Energy lost from the domain: surface losses, net conduction out and enthalpy carried
+    /// out through open faces, J.
     pub fn lost(&self) -> f64 {
-        self.surface_loss - self.boundary_inflow
+        self.surface_loss - self.boundary_inflow + self.advected_out
     }
 
     /// (absorbed − stored − lost) / absorbed, with `stored` the enthalpy gained since t = 0

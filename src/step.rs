@@ -98,14 +98,17 @@ impl Simulation {
             s.outflow_volume[0] += self.comm.sum(self.last_vof.metal_outflow);
             s.outflow_volume[1] += self.comm.sum(self.last_vof.vapor_outflow);
             self.timers.add("advection", clock);
+            self.advect_energy(dt);
         }
-        if let Some(flow) = &mut self.flow {
+        if let Some(mut flow) = self.flow.take() {
             let clock = Instant::now();
             let s = &mut self.state;
             self.last_vof = self.vof.advect(&self.setup.grid, &mut s.metal, &mut s.vapor, &mut s.gas, &s.flux, dt);
             s.outflow_volume[0] += self.comm.sum(self.last_vof.metal_outflow);
             s.outflow_volume[1] += self.comm.sum(self.last_vof.vapor_outflow);
             self.timers.add("advection", clock);
+            self.advect_energy(dt);
+            let s = &mut self.state;
             // (7) Properties (Eq. 1) from the new fractions.
             flow.update_properties(&s.metal, &s.gas, &s.vapor);
             // (8) Momentum and pressure (Eq. 20): predictor and projection.
@@ -132,6 +135,7 @@ impl Simulation {
                 }
             }
             self.timers.add("momentum + pressure", clock);
+            self.flow = Some(flow);
         }
 
         // Book-keeping: clock, energy budget, melt history.
@@ -163,6 +167,31 @@ impl Simulation {
             linear_iterations,
         };
         Some(self.last)
+    }
+
+    /// (6) The energy moves with the phases (Eq. 24's advection terms), with the face volumes
+    /// of the advection just done; the surface cells of the losses follow the metal.
+    fn advect_energy(&mut self, dt: f64) {
+        if !self.setup.case.physics.thermal {
+            return;
+        }
+        let clock = Instant::now();
+        let s = &mut self.state;
+        let faces = self.vof.face_volumes.as_ref().expect("face volumes are tracked when the energy equation runs with moving phases");
+        let phases = Phases {
+            metal: &s.metal,
+            gas: &s.gas,
+            vapor: &s.vapor,
+            metal_table: &self.tables.metal,
+            gas_table: &self.tables.gas,
+            vapor_table: &self.tables.vapor,
+        };
+        let t_in = self.setup.case.boundaries.ambient_temperature;
+        let out = self.thermal.advect(&phases, &s.flux, faces, dt, t_in, &mut s.temperature, &mut s.enthalpy);
+        s.budget.advected_out += self.comm.sum(out);
+        self.comm.exchange_halos(&self.setup.grid, &mut s.temperature);
+        self.thermal.update_interface(&s.metal);
+        self.timers.add("energy advection", clock);
     }
 
     /// (2) DEM: whole sub-steps of at most `time.dem_dt` covering `dt` (s).

@@ -267,6 +267,8 @@ pub struct ThermalSolver {
     conductivity: Vec<f64>,
     /// Cells where |∇α′_1| > 0, with their losses linearised about T^m.
     surface: Vec<SurfaceCell>,
+    /// Energy through each face in the advection of a step, J (allocated on first use).
+    energy_flux: Option<[Vec<f64>; 3]>,
     fixed: Vec<FixedFace>,
     mg: Multigrid,
     pcg: Pcg,
@@ -314,6 +316,7 @@ impl ThermalSolver {
             slope: grid.zeros(),
             conductivity: grid.zeros(),
             surface: Vec::new(),
+            energy_flux: None,
             fixed,
             mg: Multigrid::new(&solver_grid, MultigridParams::default()),
             solver_grid,
@@ -356,6 +359,111 @@ impl ThermalSolver {
             })
             .collect();
         self.surface = planes.into_iter().flatten().collect();
+    }
+
+    /// Advection of the energy (the ∇(CρT)·u and L_f ∇·(ρ u α_m) terms of Eq. 24), explicit
+    /// and first-order upwind, after the phases have moved: each phase's enthalpy crosses a
+    /// face with that phase's volume through it in the step (`face_volumes` of metal and
+    /// vapour from the VOF advection, the rest of φΔt is ambient gas) at the donor cell's
+    /// temperature,
+    ///
+    /// ```text
+    ///   F_f = ΔV_metal e_metal(T_d) + ΔV_vapour e_vapour(T_d) + (φΔt − ΔV_metal − ΔV_vapour) e_gas(T_d)
+    ///   E ← E − Σ_f ±F_f / V,   T ← T(E; α^{n+1})
+    /// ```
+    ///
+    /// so energy moves with the phase that carries it (a cell's gas does not receive the
+    /// metal's enthalpy when the interface passes) and a uniform temperature stays uniform.
+    /// Open (outflow) faces let ambient gas in at `inflow_temperature` (K) and whatever
+    /// leaves out. `phases` holds the fractions after the advection. Needs a step Courant
+    /// number of at most 1. Returns the energy out through open faces, J (local).
+    #[allow(clippy::too_many_arguments)]
+    pub fn advect(
+        &mut self,
+        phases: &Phases,
+        flux: &[Vec<f64>; 3],
+        face_volumes: &[[Vec<f64>; 3]; 2],
+        dt: f64,
+        inflow_temperature: f64,
+        temperature: &mut [f64],
+        enthalpy: &mut [f64],
+    ) -> f64 {
+        let g = self.grid.clone();
+        let n = g.n;
+        let s = g.stride();
+        let energy_flux = self.energy_flux.get_or_insert_with(|| [g.zeros(), g.zeros(), g.zeros()]);
+        let t_ro: &[f64] = temperature;
+        for a in 0..3 {
+            let (b1, b2) = [(1, 2), (0, 2), (0, 1)][a];
+            let out = SharedMut(energy_flux[a].as_mut_ptr());
+            let (dm, dvap) = (&face_volumes[0][a], &face_volumes[1][a]);
+            let periodic = g.periodic[a];
+            (0..=n[2]).into_par_iter().for_each(|k| {
+                for j in 0..=n[1] {
+                    for i in 0..=n[0] {
+                        let ijk = [i, j, k];
+                        if ijk[b1] >= n[b1] || ijk[b2] >= n[b2] {
+                            continue;
+                        }
+                        let c = g.idx(i, j, k);
+                        let vol = flux[a][c] * dt;
+                        let (at_lo, at_hi) = (ijk[a] == 0, ijk[a] == n[a]);
+                        let f = if vol == 0.0 || (at_hi && periodic) {
+                            0.0 // the periodic high face is the low one, copied below
+                        } else {
+                            let lo = if at_lo && periodic { c + (n[a] - 1) * s[a] } else { c.wrapping_sub(s[a]) };
+                            let entering_from_outside = !periodic && ((at_lo && vol > 0.0) || (at_hi && vol < 0.0));
+                            let t_d = if entering_from_outside {
+                                inflow_temperature
+                            } else if vol > 0.0 {
+                                t_ro[lo]
+                            } else {
+                                t_ro[c]
+                            };
+                            let (vm, vv) = (dm[c], dvap[c]);
+                            vm * phases.metal_table.energy(t_d)
+                                + vv * phases.vapor_table.energy(t_d)
+                                + (vol - vm - vv) * phases.gas_table.energy(t_d)
+                        };
+                        // SAFETY: face (a, c) of plane k is written by this task only.
+                        unsafe { *out.at(c) = f };
+                    }
+                }
+            });
+            if periodic {
+                for q2 in 0..n[b2] {
+                    for q1 in 0..n[b1] {
+                        let mut ijk = [0; 3];
+                        ijk[b1] = q1;
+                        ijk[b2] = q2;
+                        let c = g.idx(ijk[0], ijk[1], ijk[2]);
+                        energy_flux[a][c + n[a] * s[a]] = energy_flux[a][c];
+                    }
+                }
+            }
+        }
+        // energy out through the non-periodic boundary faces (only open ones carry flux)
+        let out_of_domain = crate::vof::boundary_outflow(&g, energy_flux);
+        let vol = g.cell_volume();
+        let (e_ptr, t_ptr) = (SharedMut(enthalpy.as_mut_ptr()), SharedMut(temperature.as_mut_ptr()));
+        let ef = &*energy_flux;
+        (0..n[2]).into_par_iter().for_each(|k| {
+            for j in 0..n[1] {
+                for c in g.row(j, k) {
+                    let net = ef[0][c + s[0]] - ef[0][c] + ef[1][c + s[1]] - ef[1][c] + ef[2][c + s[2]] - ef[2][c];
+                    if net != 0.0 {
+                        // SAFETY: plane k is written by this task only.
+                        unsafe {
+                            let e = *e_ptr.at(c) - net / vol;
+                            *e_ptr.at(c) = e;
+                            *t_ptr.at(c) = phases.temperature(c, e, *t_ptr.at(c));
+                        }
+                    }
+                }
+            }
+        });
+        g.fill_zero_gradient_halos(temperature);
+        out_of_domain
     }
 
     /// Sets the enthalpy field consistent with a temperature field.

@@ -318,6 +318,13 @@ fn verification_open_boundaries() {
     assert_case_passes("open-boundaries");
 }
 
+/// Energy advection: a uniform temperature stays uniform while a metal–argon interface
+/// moves through it; a slab's moments follow the advection–diffusion (upwind) exactly.
+#[test]
+fn verification_energy_advection() {
+    assert_case_passes("energy-advection");
+}
+
 /// A capillary wave at λ/h = 32 against Prosperetti's exact amplitude: largest deviation
 /// below 5 % of a₀ over t ω₀ ≤ 25 (measured: 1.7 %).
 #[test]

@@ -211,9 +211,6 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
             "nothing to simulate: with the energy equation off, solve the flow ([physics] flow = true), give a prescribed flow ([flow] prescribed) or a powder bed ([powder], a DEM-only run)",
         );
     }
-    if ph.thermal && prescribed {
-        cx.fail(&["flow", "prescribed"], format!("\"{}\"", prescribed_name(case.flow.prescribed)), "moving phases with the energy equation on needs energy advection, which is not part of this build yet: set [physics] thermal = false for pure-advection runs");
-    }
     if !ph.thermal && case.laser.is_some() {
         cx.fail(&["laser"], "", "the laser heats the metal through the energy equation: with physics.thermal = false remove [laser]");
     }

@@ -54,6 +54,11 @@ pub const CASES: &[CaseDef] = &[
         run: open_boundaries,
     },
     CaseDef {
+        name: "energy-advection",
+        about: "energy carried by the phases: uniform temperature through a moving interface, advection-diffusion moments",
+        run: energy_advection,
+    },
+    CaseDef {
         name: "hertz-impact",
         about: "DEM: undamped Hertz impacts, sphere-sphere and sphere-wall (contact time, overlap)",
         run: super::dem::hertz_impact,
@@ -633,6 +638,174 @@ fn open_boundaries(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String
         1e-12,
     ));
     out.notes.push(format!("free fall: {} steps, fallen {fallen:.6} m, {:.6e} m³ out", sim.state.step, sim.state.outflow_volume[0]));
+    Ok(out)
+}
+
+/// A metal sphere in argon, both Ti-6Al-4V/argon of Tables 1–2 at a uniform 1500 K, carried
+/// diagonally through a periodic 16³ box by a uniform prescribed flow at Courant 0.7.
+pub fn uniform_temperature_case() -> String {
+    r#"title = "energy advection: uniform temperature through a moving interface"
+[domain]
+size = [1.6e-4, 1.6e-4, 1.6e-4]
+cell = 1e-5
+substrate_top = 0.0
+[boundaries]
+x_min = "periodic"
+x_max = "periodic"
+y_min = "periodic"
+y_max = "periodic"
+z_min = "periodic"
+z_max = "periodic"
+ambient_temperature = 1500.0
+[time]
+end = 4e-4
+max_dt = 1e-5
+output_every = 4e-4
+max_courant = 0.7
+[[initial.region]]
+shape = "sphere"
+center = [8e-5, 8e-5, 8e-5]
+radius = 4.5e-5
+phase = "metal"
+[flow]
+prescribed = "uniform"
+velocity = [0.5, 0.25, 0.125]
+[vof]
+scheme = "isoadvector"
+[physics]
+convection = false
+radiation = false
+[output]
+fields = false
+plots = false
+"#
+    .to_string()
+}
+
+/// A periodic metal bar along x (400 cells of 1 µm, one cell across), constant properties
+/// with diffusivity 1e-6 m²/s, a 40 µm slab at 400 K in 300 K, carried at `speed` m/s for
+/// 2e-4 s with steps of 1e-6 s (cell Courant u Δt/Δx = speed).
+pub fn advection_diffusion_case(speed: f64) -> String {
+    format!(
+        r#"title = "energy advection: advection-diffusion of a slab"
+[domain]
+size = [4e-4, 1e-6, 1e-6]
+cell = 1e-6
+substrate_top = 1e-6
+[boundaries]
+x_min = "periodic"
+x_max = "periodic"
+y_min = "periodic"
+y_max = "periodic"
+z_min = "periodic"
+z_max = "periodic"
+ambient_temperature = 300.0
+[time]
+end = 2e-4
+max_dt = 1e-6
+output_every = 2e-5
+max_courant = 1.0
+[[initial.region]]
+shape = "box"
+min = [1e-4, -1.0, -1.0]
+max = [1.4e-4, 1.0, 1.0]
+phase = "metal"
+temperature = 400.0
+[materials.metal]
+density = 1000.0
+heat_capacity = 1000.0
+conductivity = 1.0
+solidus = 3000.0
+liquidus = 3000.0
+latent_heat_fusion = 0.0
+[flow]
+prescribed = "uniform"
+velocity = [{speed:e}, 0.0, 0.0]
+[vof]
+scheme = "isoadvector"
+[physics]
+melting = false
+convection = false
+radiation = false
+[output]
+fields = false
+plots = false
+"#
+    )
+}
+
+/// (Σ θ, centroid, variance) along x of the excess temperature θ = T − 300 K of a 1D bar,
+/// the periodic image chosen around `near` (m).
+fn slab_moments(sim: &Simulation, near: f64) -> (f64, f64, f64) {
+    let g = &sim.setup.grid;
+    let len = g.n[0] as f64 * g.cell;
+    let (mut m0, mut m1, mut m2) = (0.0, 0.0, 0.0);
+    for i in 0..g.n[0] {
+        let theta = sim.state.temperature[g.idx(i, 0, 0)] - 300.0;
+        let mut x = g.center(i, 0, 0)[0];
+        x -= ((x - near) / len).round() * len;
+        m0 += theta;
+        m1 += theta * x;
+        m2 += theta * x * x;
+    }
+    let c = m1 / m0;
+    (m0, c, m2 / m0 - c * c)
+}
+
+fn energy_advection(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    // (a) A uniform temperature stays uniform while the interface moves: the metal's
+    // enthalpy moves with the metal, the gas's with the gas (ρC differs 2000-fold).
+    let (sim, rows) = simulate("energy-advection", &uniform_temperature_case())?;
+    let g = &sim.setup.grid;
+    let mut worst: f64 = 0.0;
+    for k in 0..g.n[2] {
+        for j in 0..g.n[1] {
+            for c in g.row(j, k) {
+                worst = worst.max((sim.state.temperature[c] - 1500.0).abs());
+            }
+        }
+    }
+    out.checks.push(Check::bound("energy-advection", "uniform T through a moving interface: max |T − 1500 K|", "K", 0.0, worst, worst, 1e-6));
+    let energy = rows.last().map_or(f64::NAN, |m| m.energy_error);
+    let drift = sim.state.total_enthalpy(g) / sim.state.budget.initial - 1.0;
+    out.checks.push(Check::bound("energy-advection", "uniform T: relative enthalpy drift", "1", 0.0, drift, drift.abs(), 1e-12));
+    out.notes.push(format!("uniform T: {} steps, energy error {energy:.1e}", sim.state.step));
+    // (b) Advection-diffusion of a slab: the excess energy is conserved, its centroid moves
+    // with the flow, and its variance grows as 2(D + D_num)t with first-order upwind's
+    // numerical diffusivity D_num = u Δx (1 − Co)/2 (the modified equation). On a periodic
+    // grid both hold exactly per step for the discrete moments (implicit 3-point diffusion
+    // adds 2DΔt, the upwind step u Δx Δt (1 − Co)).
+    let diffusivity = 1.0 / (1000.0 * 1000.0);
+    for speed in [0.5, 1.0] {
+        let (sim, _) = simulate("energy-advection", &advection_diffusion_case(speed))?;
+        let t = sim.state.time;
+        let h = sim.setup.grid.cell;
+        let x0 = 1.2e-4;
+        let (m0, centroid, variance) = slab_moments(&sim, x0 + speed * t);
+        // the discrete top-hat of 40 cells: variance (w² − Δx²)/12
+        let (m0_start, var0) = (40.0 * 100.0, ((40e-6f64).powi(2) - h * h) / 12.0);
+        out.checks.push(Check::relative("energy-advection", &format!("slab at u = {speed} m/s: Σ(T − 300 K)"), "K", m0_start, m0, 1e-12));
+        out.checks.push(Check::relative(
+            "energy-advection",
+            &format!("slab at u = {speed} m/s: centroid displacement"),
+            "m",
+            speed * t,
+            centroid - x0,
+            1e-9,
+        ));
+        let courant = speed * 1e-6 / h;
+        let d_num = speed * h * (1.0 - courant) / 2.0;
+        let expected = var0 + 2.0 * (diffusivity + d_num) * t;
+        out.checks.push(Check::relative(
+            "energy-advection",
+            &format!("slab at u = {speed} m/s (Co {courant}): variance"),
+            "m²",
+            expected,
+            variance,
+            1e-6,
+        ));
+    }
     Ok(out)
 }
 

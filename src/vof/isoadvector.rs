@@ -43,7 +43,7 @@ pub struct IsoAdvector {
     speed: Vec<f64>,
     surface: Vec<bool>,
     /// Phase volume through each face during the step, m³ (positive along +axis).
-    dv: [Vec<f64>; 3],
+    pub(crate) dv: [Vec<f64>; 3],
 }
 
 /// What one step did.

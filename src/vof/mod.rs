@@ -48,11 +48,21 @@ pub struct Vof {
     iso: IsoAdvector,
     mules: Mules,
     upper: Vec<f64>,
+    /// Metal and vapour volume through each face during the last step, m³ (positive along
+    /// +axis), kept when [`Vof::track_face_volumes`] was called: the energy equation moves
+    /// each phase's enthalpy with them.
+    pub face_volumes: Option<[[Vec<f64>; 3]; 2]>,
 }
 
 impl Vof {
     pub fn new(grid: &Grid, scheme: Scheme) -> Self {
-        Vof { scheme, iso: IsoAdvector::new(grid), mules: Mules::new(grid), upper: grid.zeros() }
+        Vof { scheme, iso: IsoAdvector::new(grid), mules: Mules::new(grid), upper: grid.zeros(), face_volumes: None }
+    }
+
+    /// Keeps the phase volumes through the faces of every step (see `face_volumes`).
+    pub fn track_face_volumes(&mut self, grid: &Grid) {
+        let faces = || [grid.zeros(), grid.zeros(), grid.zeros()];
+        self.face_volumes = Some([faces(), faces()]);
     }
 
     /// Advances the three fractions by `dt` (s) with face fluxes `flux` (m³/s).
@@ -72,13 +82,17 @@ impl Vof {
             Scheme::Auto => courant <= 1.0,
         };
         let mut report = VofReport { courant, metal_geometric: geometric, ..Default::default() };
+        let mut faces = self.face_volumes.take();
         if geometric {
             let r = self.iso.step(grid, metal, flux, dt);
             report.metal_clipped = r.clipped_volume;
             report.metal_surface_cells = r.surface_cells;
             report.metal_outflow = r.outflow_volume;
+            if let Some(f) = faces.as_mut() {
+                std::mem::swap(&mut f[0], &mut self.iso.dv);
+            }
         } else {
-            let r = self.mules.step(grid, metal, flux, dt, None);
+            let r = self.mules.step(grid, metal, flux, dt, None, faces.as_mut().map(|f| &mut f[0]));
             report.metal_clipped = r.clipped_volume;
             report.metal_outflow = r.outflow_volume;
         }
@@ -97,15 +111,23 @@ impl Vof {
                 let r = self.iso.step(grid, vapor, flux, dt);
                 report.vapor_clipped = r.clipped_volume;
                 report.vapor_outflow = r.outflow_volume;
+                if let Some(f) = faces.as_mut() {
+                    std::mem::swap(&mut f[1], &mut self.iso.dv);
+                }
                 // keep within the space left by the metal, passing overshoots on
                 report.vapor_clipped += mules::restore_bounds(grid, vapor, Some(&self.upper));
                 grid.fill_zero_gradient_halos(vapor);
             } else {
-                let r = self.mules.step(grid, vapor, flux, dt, Some(&self.upper));
+                let r = self.mules.step(grid, vapor, flux, dt, Some(&self.upper), faces.as_mut().map(|f| &mut f[1]));
                 report.vapor_clipped = r.clipped_volume;
                 report.vapor_outflow = r.outflow_volume;
             }
+        } else if let Some(f) = faces.as_mut() {
+            for a in &mut f[1] {
+                a.iter_mut().for_each(|v| *v = 0.0);
+            }
         }
+        self.face_volumes = faces;
         for ((g, m), v) in gas.iter_mut().zip(metal.iter()).zip(vapor.iter()) {
             *g = 1.0 - m - v;
         }

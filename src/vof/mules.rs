@@ -41,14 +41,29 @@ impl Mules {
     /// Advances `alpha` by `dt` (s) with face fluxes `flux` (m³/s); `upper` gives the upper
     /// bound of each cell (None: 1). Open (outflow) boundary faces let the phase out upwind
     /// and let only ambient gas in.
-    pub fn step(&mut self, grid: &Grid, alpha: &mut [f64], flux: &[Vec<f64>; 3], dt: f64, upper: Option<&[f64]>) -> MulesReport {
+    /// With `face_volumes`, the phase volume through each face during the step is written
+    /// there (m³, positive along +axis; the bounding's last-resort transfers are not in it).
+    pub fn step(
+        &mut self,
+        grid: &Grid,
+        alpha: &mut [f64],
+        flux: &[Vec<f64>; 3],
+        dt: f64,
+        upper: Option<&[f64]>,
+        mut face_volumes: Option<&mut [Vec<f64>; 3]>,
+    ) -> MulesReport {
         let co = super::isoadvector::courant(grid, flux, dt);
         let subs = ((co / SUB_COURANT).ceil() as usize).max(1);
         let tau = dt / subs as f64;
         let mut report = MulesReport { sub_steps: subs, ..Default::default() };
+        if let Some(fv) = face_volumes.as_deref_mut() {
+            for f in fv.iter_mut() {
+                f.iter_mut().for_each(|v| *v = 0.0);
+            }
+        }
         for _ in 0..subs {
             grid.fill_zero_gradient_halos(alpha);
-            let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper);
+            let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper, face_volumes.as_deref_mut());
             report.clipped_volume += clipped;
             report.outflow_volume += outflow;
         }
@@ -57,7 +72,15 @@ impl Mules {
     }
 
     /// One bounded sub-step; returns (volume clipped, volume out through open faces), m³.
-    fn sub_step(&mut self, grid: &Grid, alpha: &mut [f64], flux: &[Vec<f64>; 3], tau: f64, upper: Option<&[f64]>) -> (f64, f64) {
+    fn sub_step(
+        &mut self,
+        grid: &Grid,
+        alpha: &mut [f64],
+        flux: &[Vec<f64>; 3],
+        tau: f64,
+        upper: Option<&[f64]>,
+        face_volumes: Option<&mut [Vec<f64>; 3]>,
+    ) -> (f64, f64) {
         let n = grid.n;
         let s = grid.stride();
         let vol = grid.cell_volume();
@@ -186,6 +209,44 @@ impl Mules {
                     }
                 }
             });
+        }
+        if let Some(fv) = face_volumes {
+            // the face volumes of this sub-step: upwind part (ambient gas only entering
+            // through open faces) plus the limited antidiffusive part
+            for a in 0..3 {
+                let (b1, b2) = [(1, 2), (0, 2), (0, 1)][a];
+                let out = SharedMut(fv[a].as_mut_ptr());
+                let anti = &self.anti[a];
+                (0..=n[2]).into_par_iter().for_each(|k| {
+                    for j in 0..=n[1] {
+                        for i in 0..=n[0] {
+                            let ijk = [i, j, k];
+                            if ijk[b1] >= n[b1] || ijk[b2] >= n[b2] {
+                                continue;
+                            }
+                            let c = grid.idx(i, j, k);
+                            let phi = flux[a][c];
+                            if phi == 0.0 {
+                                continue;
+                            }
+                            let open = !grid.periodic[a] && (ijk[a] == 0 || ijk[a] == n[a]);
+                            let up = if phi > 0.0 {
+                                if open && ijk[a] == 0 {
+                                    0.0
+                                } else {
+                                    alpha_ro[c - s[a]]
+                                }
+                            } else if open && ijk[a] == n[a] {
+                                0.0
+                            } else {
+                                alpha_ro[c]
+                            };
+                            // SAFETY: face (a, c) of plane k is written by this task only.
+                            unsafe { *out.at(c) += tau * (phi * up + anti[c]) };
+                        }
+                    }
+                });
+            }
         }
         let a_ptr = SharedMut(alpha.as_mut_ptr());
         let (low, anti) = (&self.low, &self.anti);
