@@ -109,8 +109,18 @@ impl Simulation {
             self.timers.add("advection", clock);
             self.advect_energy(dt);
             let s = &mut self.state;
-            // (7) Properties (Eq. 1) from the new fractions.
+            // (7) Properties (Eq. 1) from the new fractions; with the energy equation the
+            // viscosity (Eq. 22), surface tension (Eq. 23) and Darcy damping (Eq. 20) at T.
             flow.update_properties(&s.metal, &s.gas, &s.vapor);
+            if thermal_on {
+                let (m, ga, v) = (&self.setup.metal, &self.setup.gas, &self.setup.vapor);
+                let (metal, gas, vapor, temperature) = (&s.metal, &s.gas, &s.vapor, &s.temperature);
+                flow.set_thermal_properties(|c| {
+                    let t = temperature[c];
+                    let mu = metal[c] * m.mushy_viscosity(t) + gas[c] * ga.viscosity.at(t) + vapor[c] * v.viscosity.at(t);
+                    [mu, m.surface_tension_at(t), m.darcy_coefficient(metal[c], t)]
+                });
+            }
             // (8) Momentum and pressure (Eq. 20): predictor and projection.
             let clock = Instant::now();
             self.last_flow = flow.step(self.comm.as_ref(), &s.metal, &mut s.velocity, &mut s.pressure, dt);

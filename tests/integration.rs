@@ -101,7 +101,12 @@ fn bad_input_is_refused_with_exit_2_naming_key_line_value_and_range() {
         ("unknown material", &(SMALL.to_string() + "[materials]\nmetal = \"steel\"\n"), &["materials.metal", "steel", "Ti6Al4V"]),
         ("one periodic face", &SMALL.replace("[boundaries.temperature]", "[boundaries]\nx_min = \"periodic\"\n[boundaries.temperature]"), &["boundaries.x_max", "periodic"]),
         ("absorptivity above 1", &SMALL.replace("spot_diameter = 80e-6", "spot_diameter = 80e-6\nabsorption = 1.5"), &["laser.absorption", "1.5"]),
-        ("flow not built", &(SMALL.to_string() + "[physics]\nflow = true\n"), &["physics.flow", "not part of this build"]),
+        ("evaporation not built", &(SMALL.to_string() + "[physics]\nevaporation = true\n"), &["physics.evaporation", "not part of this build"]),
+        (
+            "Darcy K_c not positive",
+            &(SMALL.to_string() + "[materials.metal]\nbase = \"Ti6Al4V\"\npermeability_coefficient = 0.0\n"),
+            &["materials.metal.permeability_coefficient", "kg/(m^3 s)", "> 0"],
+        ),
         ("end not positive", &SMALL.replace("end = 60e-6", "end = -1.0"), &["time.end", "> 0 s"]),
     ];
     for (what, text, needles) in cases {
@@ -323,6 +328,13 @@ fn verification_open_boundaries() {
 #[test]
 fn verification_energy_advection() {
     assert_case_passes("energy-advection");
+}
+
+/// Darcy damping of a mushy metal: gravity-driven channel flow against the Brinkman
+/// solution within 1.5 % at Δt = 2e-7 s.
+#[test]
+fn verification_darcy_channel() {
+    assert_case_passes("darcy-channel");
 }
 
 /// A capillary wave at λ/h = 32 against Prosperetti's exact amplitude: largest deviation

@@ -294,6 +294,12 @@ pub struct CustomMaterial {
     /// N/(m K).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub surface_tension_gradient: Option<PropertyValue>,
+    /// kg/(m³ s) (K_c of Eq. 20).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub permeability_coefficient: Option<PropertyValue>,
+    /// 1 (C_k of Eq. 20).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub darcy_constant: Option<PropertyValue>,
     /// W/(m² K).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub convection_coefficient: Option<PropertyValue>,

@@ -181,9 +181,6 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
 
     // [physics]
     let ph = case.physics.clone();
-    if ph.flow && ph.thermal {
-        cx.fail(&["physics", "flow"], "true", "flow with the energy equation (melt-pool physics) is not part of this build yet: set [physics] thermal = false for isothermal flow");
-    }
     if ph.flow && case.flow.prescribed != PrescribedKind::None {
         cx.fail(
             &["flow", "prescribed"],
@@ -865,6 +862,11 @@ fn resolve_material(cx: &mut Ctx, phase: &str, spec: &MaterialSpec, needs: &Need
             &custom.surface_tension_gradient,
         ),
         (
+            Scalar { key: "permeability_coefficient", unit: "kg/(m^3 s)", lo: Open(0.0), hi: Unbounded, needed: false },
+            &custom.permeability_coefficient,
+        ),
+        (Scalar { key: "darcy_constant", unit: "(Eq. 20 constant)", lo: Open(0.0), hi: Unbounded, needed: false }, &custom.darcy_constant),
+        (
             Scalar { key: "convection_coefficient", unit: "W/(m^2 K)", lo: Closed(0.0), hi: Unbounded, needed: needs.convection },
             &custom.convection_coefficient,
         ),
@@ -989,6 +991,8 @@ fn set_scalar(m: &mut Material, key: &str, v: f64) {
         "solid_viscosity" => m.solid_viscosity = v,
         "surface_tension" => m.surface_tension = v,
         "surface_tension_gradient" => m.surface_tension_gradient = v,
+        "permeability_coefficient" => m.permeability_coefficient = v,
+        "darcy_constant" => m.darcy_constant = v,
         "convection_coefficient" => m.convection_coefficient = v,
         "emissivity" => m.emissivity = v,
         "fresnel_epsilon" => m.fresnel_epsilon = v,

@@ -85,6 +85,13 @@ pub struct FlowSolver {
     pub props: FluidProperties,
     rho: Vec<f64>,
     mu: Vec<f64>,
+    /// Darcy damping coefficient of each cell, kg/(m³ s) (Eq. 20; zero without the energy
+    /// equation): implicit in the predictor, and in the Δt/ρ of the projection as
+    /// Δt/(ρ + Δt D), so the solid is held against every force, pressure included.
+    darcy: Vec<f64>,
+    /// Surface tension of each cell at its temperature, N/m (Eq. 23), when set by
+    /// [`FlowSolver::set_thermal_properties`]; otherwise the constant of `props`.
+    sigma: Option<Vec<f64>>,
     /// Interface curvature of the metal, 1/m (output field).
     pub curvature: Vec<f64>,
     force: [Vec<f64>; 3],
@@ -131,6 +138,8 @@ impl FlowSolver {
         FlowSolver {
             rho: grid.zeros(),
             mu: grid.zeros(),
+            darcy: grid.zeros(),
+            sigma: None,
             curvature: grid.zeros(),
             force: [grid.zeros(), grid.zeros(), grid.zeros()],
             p_op: Stencil7::zeros(&pg),
@@ -159,6 +168,54 @@ impl FlowSolver {
         self.grid.fill_zero_gradient_halos(&mut self.mu);
     }
 
+    /// The temperature-dependent properties of a run with the energy equation, after
+    /// [`FlowSolver::update_properties`]: `cell(c)` gives [viscosity (Pa s), surface tension
+    /// (N/m), Darcy coefficient (kg/(m³ s))] of cell c.
+    pub fn set_thermal_properties(&mut self, cell: impl Fn(usize) -> [f64; 3] + Sync) {
+        let g = self.grid.clone();
+        let sigma = self.sigma.get_or_insert_with(|| g.zeros());
+        let (mu, sg, dc) = (SharedMut(self.mu.as_mut_ptr()), SharedMut(sigma.as_mut_ptr()), SharedMut(self.darcy.as_mut_ptr()));
+        (0..g.n[2]).into_par_iter().for_each(|k| {
+            for j in 0..g.n[1] {
+                for c in g.row(j, k) {
+                    let [m, s, d] = cell(c);
+                    // SAFETY: plane k is written by this task only.
+                    unsafe {
+                        *mu.at(c) = m;
+                        *sg.at(c) = s;
+                        *dc.at(c) = d;
+                    }
+                }
+            }
+        });
+        g.fill_zero_gradient_halos(&mut self.mu);
+        g.fill_zero_gradient_halos(sigma);
+        g.fill_zero_gradient_halos(&mut self.darcy);
+    }
+
+    /// Largest surface tension in the domain, N/m.
+    fn sigma_max(&self) -> f64 {
+        match &self.sigma {
+            Some(s) => self.grid.max_planes(|k| {
+                let mut m: f64 = 0.0;
+                for j in 0..self.grid.n[1] {
+                    for c in self.grid.row(j, k) {
+                        m = m.max(s[c]);
+                    }
+                }
+                m
+            }),
+            None => self.props.surface_tension,
+        }
+    }
+
+    /// Δt·D at face between cells `l` and `r` added to ρ_f: the effective density of the
+    /// implicit Darcy damping, kg/m³.
+    #[inline]
+    fn darcy_density(&self, l: usize, r: usize, dt: f64) -> f64 {
+        0.5 * dt * (self.darcy[l] + self.darcy[r])
+    }
+
     /// Largest stable step: advective (Courant `max_courant`) and capillary limits, s.
     pub fn step_limit(&self, velocity: &[Vec<f64>; 3], max_courant: f64) -> f64 {
         let h = self.grid.cell;
@@ -177,7 +234,7 @@ impl FlowSolver {
             m
         });
         let adv = if courant_rate > 0.0 { max_courant / courant_rate } else { f64::INFINITY };
-        let sigma = self.props.surface_tension;
+        let sigma = self.sigma_max();
         let cap = if sigma > 0.0 {
             ((self.props.density[0] + self.props.density[1]) * h.powi(3) / (4.0 * std::f64::consts::PI * sigma)).sqrt()
         } else {
@@ -218,7 +275,7 @@ impl FlowSolver {
         for f in &mut self.force {
             f.iter_mut().for_each(|v| *v = 0.0);
         }
-        if sigma <= 0.0 {
+        if self.sigma_max() <= 0.0 {
             return;
         }
         curvature(&self.grid, metal, &mut self.curvature);
@@ -251,7 +308,9 @@ impl FlowSolver {
                             _ => 0.0,
                         };
                         if kappa != 0.0 {
-                            self.force[a][c] = sigma * kappa * (g_of(metal[c]) - g_of(metal[l])) / h;
+                            // σ at the face: the mean of the two cells' σ(T) (Eq. 23), or the constant
+                            let sigma_f = self.sigma.as_ref().map_or(sigma, |s| 0.5 * (s[l] + s[c]));
+                            self.force[a][c] = sigma_f * kappa * (g_of(metal[c]) - g_of(metal[l])) / h;
                         }
                     }
                 }
@@ -358,7 +417,8 @@ impl FlowSolver {
                         let va = &vel[a];
                         let u = va[fc];
                         let mut adv = 0.0;
-                        let diag = rho_f * vol / dt;
+                        // storage plus the implicit Darcy damping (Eq. 20)
+                        let diag = (rho_f + this.darcy_density(l, r, dt)) * vol / dt;
                         for b in 0..3 {
                             if n[b] == 1 {
                                 continue;
@@ -422,7 +482,7 @@ impl FlowSolver {
                     }
                     // SAFETY: every entry written below belongs to cell c of plane kk, written by
                     // this task only (couplings are stored on the low side of each cell).
-                    let mut diag = rho_f * vol / dt;
+                    let mut diag = (rho_f + this.darcy_density(l, r, dt)) * vol / dt;
                     unsafe {
                         *pr.at(c) = rho_f * vol / dt * u - vol * rho_f * adv;
                         *pxx.at(c) = u;
@@ -570,7 +630,7 @@ impl FlowSolver {
     /// to single precision like every coefficient.
     fn open_dt_over_rho(&self, c: usize) -> f64 {
         let h = self.grid.cell;
-        ((2.0 * self.dt * h / self.rho[c]) as f32) as f64 / (2.0 * h)
+        ((2.0 * self.dt * h / (self.rho[c] + self.dt * self.darcy[c])) as f32) as f64 / (2.0 * h)
     }
 
     /// The pressure operator Σ_f (Δt h/ρ_f)(φ_c − φ_nb): its face coefficients Δt h/ρ_f also
@@ -584,6 +644,7 @@ impl FlowSolver {
         let s = g.stride();
         let h = g.cell;
         let rho = &self.rho;
+        let darcy = &self.darcy;
         let op = &mut self.p_op;
         let ptr = (
             SharedMut32(op.diag.as_mut_ptr()),
@@ -603,7 +664,7 @@ impl FlowSolver {
                             let on_lo = ijk[a] == 0 && open[2 * a];
                             let on_hi = ijk[a] + 1 == n[a] && open[2 * a + 1];
                             let count = on_lo as u32 + on_hi as u32;
-                            boundary += count as f64 * ((2.0 * dt * h / rho[c]) as f32) as f64;
+                            boundary += count as f64 * ((2.0 * dt * h / (rho[c] + dt * darcy[c])) as f32) as f64;
                         }
                     }
                     // SAFETY: entry c belongs to plane k, written by this task only.
@@ -612,7 +673,8 @@ impl FlowSolver {
                         let open = (ijk[a] > 0 || g.periodic[a]) && n[a] > 1;
                         let coef = if open {
                             let l = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
-                            dt * h / (0.5 * (rho[l] + rho[c]))
+                            // Δt/ρ_f, with the Darcy damping as an added density Δt D_f
+                            dt * h / (0.5 * (rho[l] + rho[c]) + 0.5 * dt * (darcy[l] + darcy[c]))
                         } else {
                             0.0
                         };

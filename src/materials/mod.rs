@@ -127,6 +127,10 @@ pub struct Material {
     pub surface_tension: f64,
     /// dσ/dT above the liquidus, N/(m K) (Eq. 23).
     pub surface_tension_gradient: f64,
+    /// Permeability coefficient K_c of the Darcy damping in the mushy zone, kg/(m³ s) (Eq. 20).
+    pub permeability_coefficient: f64,
+    /// C_k of the Darcy damping (keeps K_c (α_1 − α_m)²/(α_m³ + C_k) finite), 1 (Eq. 20).
+    pub darcy_constant: f64,
     /// Convective heat-transfer coefficient h_c at the metal–gas interface, W/(m² K).
     pub convection_coefficient: f64,
     /// Emissivity ε_rad of the radiation loss, 1.
@@ -187,6 +191,17 @@ impl Material {
         let arg = 4.0 / (ll - ls) * (t.max(1e-3).ln() - 0.5 * (ll + ls));
         let blend = 0.5 * libm::erfc(arg);
         (blend * (self.solid_viscosity.ln() - mu_l.ln()) + mu_l.ln()).exp()
+    }
+
+    /// Darcy damping coefficient K_c (α_1 − α_m)²/(α_m³ + C_k) of Eq. 20 for a cell with metal
+    /// fraction `alpha` at `t` (K), with α_m = α_1 f(T) (Eq. 21), kg/(m³ s).
+    pub fn darcy_coefficient(&self, alpha: f64, t: f64) -> f64 {
+        if alpha <= 0.0 {
+            return 0.0;
+        }
+        let molten = alpha * self.liquid_fraction(t);
+        let solid = alpha - molten;
+        self.permeability_coefficient * solid * solid / (molten * molten * molten + self.darcy_constant)
     }
 
     /// Surface tension, Eq. 23 with the continuity reading of ERRATA.md, N/m.

@@ -59,6 +59,11 @@ pub const CASES: &[CaseDef] = &[
         run: energy_advection,
     },
     CaseDef {
+        name: "darcy-channel",
+        about: "Darcy damping of a mushy metal: gravity-driven channel flow against the Brinkman solution; a solid column under gravity",
+        run: darcy_channel,
+    },
+    CaseDef {
         name: "hertz-impact",
         about: "DEM: undamped Hertz impacts, sphere-sphere and sphere-wall (contact time, overlap)",
         run: super::dem::hertz_impact,
@@ -766,7 +771,15 @@ fn energy_advection(_size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
             }
         }
     }
-    out.checks.push(Check::bound("energy-advection", "uniform T through a moving interface: max |T − 1500 K|", "K", 0.0, worst, worst, 1e-6));
+    out.checks.push(Check::bound(
+        "energy-advection",
+        "uniform T through a moving interface: max |T − 1500 K|",
+        "K",
+        0.0,
+        worst,
+        worst,
+        1e-6,
+    ));
     let energy = rows.last().map_or(f64::NAN, |m| m.energy_error);
     let drift = sim.state.total_enthalpy(g) / sim.state.budget.initial - 1.0;
     out.checks.push(Check::bound("energy-advection", "uniform T: relative enthalpy drift", "1", 0.0, drift, drift.abs(), 1e-12));
@@ -804,6 +817,118 @@ fn energy_advection(_size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
             expected,
             variance,
             1e-6,
+        ));
+    }
+    Ok(out)
+}
+
+/// A channel of mushy metal (1 mm between no-slip walls at z = 0 and 1 mm, 32 cells; x and
+/// y periodic) at a uniform 1050 K, halfway between solidus 1000 K and liquidus 1100 K
+/// (liquid fraction 1/2, Eq. 21), driven along x by gravity 10 m/s²; ρ = 1000 kg/m³,
+/// μ = 1 Pa s, K_c = 2e7 kg/(m³ s), C_k = 1e-5.
+pub fn darcy_channel_case(dt: f64) -> String {
+    format!(
+        r#"title = "Darcy damping: Brinkman channel"
+[domain]
+size = [1.25e-4, 3.125e-5, 1e-3]
+cell = 3.125e-5
+substrate_top = 1e-3
+[boundaries]
+x_min = "periodic"
+x_max = "periodic"
+y_min = "periodic"
+y_max = "periodic"
+ambient_temperature = 1050.0
+[time]
+end = 5e-4
+max_dt = {dt:e}
+output_every = 5e-4
+[materials.metal]
+density = 1000.0
+heat_capacity = 1000.0
+conductivity = 1.0
+solidus = 1000.0
+liquidus = 1100.0
+latent_heat_fusion = 0.0
+viscosity = 1.0
+solid_viscosity = 1.0
+surface_tension = 0.0
+permeability_coefficient = 2e7
+darcy_constant = 1e-5
+[materials.gas]
+density = 1.0
+viscosity = 1e-5
+heat_capacity = 1000.0
+conductivity = 0.03
+[physics]
+flow = true
+melting = false
+convection = false
+radiation = false
+gravity = [10.0, 0.0, 0.0]
+[output]
+fields = false
+plots = false
+"#
+    )
+}
+
+fn darcy_channel(size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    let (rho, mu, gravity, height) = (1000.0, 1.0, 10.0, 1e-3);
+    // Gravity and surface tension reach the faces after the implicit viscous and Darcy solve
+    // (balanced force with the pressure), so the wall-adjacent velocity carries a slip of
+    // Δt ρg/(ρ + Δt D): a first-order splitting error in Δt, measured here.
+    let steps: &[f64] = match size {
+        Size::Ci => &[4e-7, 2e-7],
+        Size::Full => &[4e-7, 2e-7, 1e-7],
+    };
+    let mut errors = Vec::new();
+    for &dt in steps {
+        let (sim, _) = simulate("darcy-channel", &darcy_channel_case(dt))?;
+        let g = &sim.setup.grid;
+        let darcy = sim.setup.metal.darcy_coefficient(1.0, 1050.0);
+        let ell = (mu / darcy).sqrt();
+        // steady Brinkman flow μ u'' − D u + ρ g = 0 with u = 0 at both walls
+        let exact = |z: f64| rho * gravity / darcy * (1.0 - ((z - 0.5 * height) / ell).cosh() / (0.5 * height / ell).cosh());
+        let (mut worst, mut peak): (f64, f64) = (0.0, 0.0);
+        for k in 0..g.n[2] {
+            let z = g.center(0, 0, k)[2];
+            let u = sim.state.velocity[0][g.idx(1, 0, k)];
+            worst = worst.max((u - exact(z)).abs());
+            peak = peak.max(exact(z));
+        }
+        errors.push(worst / peak);
+        out.notes.push(format!(
+            "Δt = {dt:.0e} s: D = {darcy:.4e} kg/(m³ s), ℓ = √(μ/D) = {:.0} µm, h = {:.2} µm, ρg/D = {:.4e} m/s, {} steps, max error {:.3e} of u_max",
+            ell * 1e6,
+            g.cell * 1e6,
+            rho * gravity / darcy,
+            sim.state.step,
+            worst / peak
+        ));
+    }
+    let last = *errors.last().unwrap();
+    out.checks.push(Check::bound(
+        "darcy-channel",
+        &format!("Brinkman profile, Δt = {:.0e} s: max |u − u_exact| / u_max", steps[steps.len() - 1]),
+        "1",
+        0.0,
+        last,
+        last,
+        if steps.len() > 2 { 0.01 } else { 0.015 },
+    ));
+    if errors.len() > 2 {
+        // error = spatial floor + c Δt: successive differences halve with Δt
+        let order = ((errors[0] - errors[1]) / (errors[1] - errors[2])).log2();
+        out.checks.push(Check::bound(
+            "darcy-channel",
+            "order in Δt of the error change (first-order splitting)",
+            "1",
+            1.0,
+            order,
+            (order - 1.0).abs(),
+            0.2,
         ));
     }
     Ok(out)
