@@ -216,6 +216,18 @@ fn static_drop(size: Size, plots: Option<&Path>) -> Result<Outcome, String> {
         peak / capillary_speed,
         sim.metrics().mass_error_metal
     ));
+    // σ(T): the 2D drop with the energy equation on, at a uniform 1900 K, 100 K above the
+    // liquidus where Eq. 23 gives σ = 0.08 − 1e-4 × 100 = 0.07 N/m
+    let thermal_drop = static_drop_case(2, cells, 0.05, (rho, 0.01))
+        .replace("surface_tension = 0.07", "surface_tension = 0.08\nsurface_tension_gradient = -1e-4\nheat_capacity = 1000.0\nconductivity = 1.0\nsolidus = 1700.0\nliquidus = 1800.0\nlatent_heat_fusion = 0.0")
+        .replace("[materials.gas]", "[materials.gas]\nheat_capacity = 1000.0\nconductivity = 1.0")
+        .replace("thermal = false", "thermal = true\nmelting = false\nconvection = false\nradiation = false")
+        .replace("[time]", "[boundaries]\nambient_temperature = 1900.0\n[time]");
+    let setup = load_str(&thermal_drop, "static-drop").map_err(|e| e.to_string())?;
+    let mut hot = Simulation::new(setup);
+    drive_recording("static-drop", &mut hot, |_| ())?;
+    let jump = drop_pressure_jump(&hot, [1e-3, 0.0, 1e-3], radius, 2);
+    out.checks.push(Check::relative("static-drop", "pressure jump 2D with σ(T) of Eq. 23 at 1900 K (σ/R)", "Pa", 0.07 / radius, jump, 0.02));
     let log_history: Vec<(f64, f64)> = history.iter().filter(|p| p.1 > 0.0).map(|p| (p.0, p.1.log10())).collect();
     out.plots.extend(plot(plots, "static-drop.png", |path| {
         compare_png(
