@@ -349,6 +349,7 @@ impl Simulation {
                 max_iterations: 200,
             };
             let mut f = crate::flow::ns::FlowSolver::new(&g, params, props);
+            f.marangoni = c.physics.marangoni;
             f.update_properties(&state.metal, &state.gas, &state.vapor);
             f
         });
@@ -395,6 +396,25 @@ impl Simulation {
         if let Some(m) = &mut self.moving_before {
             m.save(s);
         }
+    }
+
+    /// Call after setting `state.temperature` of a new simulation by hand (verification cases
+    /// with initial fields the case file has no region for): the enthalpy follows the new
+    /// temperature and the energy budget starts from it.
+    pub fn restart_temperature(&mut self) {
+        let g = &self.setup.grid;
+        let s = &mut self.state;
+        g.fill_zero_gradient_halos(&mut s.temperature);
+        let phases = Phases {
+            metal: &s.metal,
+            gas: &s.gas,
+            vapor: &s.vapor,
+            metal_table: &self.tables.metal,
+            gas_table: &self.tables.gas,
+            vapor_table: &self.tables.vapor,
+        };
+        self.thermal.enthalpy_from_temperature(&phases, &s.temperature, &mut s.enthalpy);
+        s.budget.initial = s.total_enthalpy(g);
     }
 
     /// Accumulated wall time of the parts of the energy solve.

@@ -337,6 +337,13 @@ fn verification_darcy_channel() {
     assert_case_passes("darcy-channel");
 }
 
+/// Marangoni stress: the thermocapillary return flow of a liquid layer under an imposed
+/// temperature gradient against the analytic profile (d/h = 16: 1.8 %, surface speed 1.4 %).
+#[test]
+fn verification_thermocapillary() {
+    assert_case_passes("thermocapillary");
+}
+
 /// A capillary wave at λ/h = 32 against Prosperetti's exact amplitude: largest deviation
 /// below 5 % of a₀ over t ω₀ ≤ 25 (measured: 1.7 %).
 #[test]

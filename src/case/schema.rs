@@ -507,6 +507,9 @@ pub struct Physics {
     /// Evaporation (Eqs. 2–6, 19; Eq. 24 seventh and eighth terms).
     #[serde(default)]
     pub evaporation: bool,
+    /// Marangoni stress dσ/dT along the interface (Eq. 20, third term), with flow and thermal.
+    #[serde(default = "yes")]
+    pub marangoni: bool,
     /// Gravity, m/s² (used by the flow solver).
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 3],
@@ -525,6 +528,7 @@ impl Default for Physics {
             convection: true,
             radiation: true,
             evaporation: false,
+            marangoni: true,
             gravity: default_gravity(),
         }
     }

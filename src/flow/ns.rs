@@ -92,6 +92,8 @@ pub struct FlowSolver {
     /// Surface tension of each cell at its temperature, N/m (Eq. 23), when set by
     /// [`FlowSolver::set_thermal_properties`]; otherwise the constant of `props`.
     sigma: Option<Vec<f64>>,
+    /// Whether the Marangoni stress (Eq. 20, third term) acts (it needs σ(T)).
+    pub marangoni: bool,
     /// Interface curvature of the metal, 1/m (output field).
     pub curvature: Vec<f64>,
     force: [Vec<f64>; 3],
@@ -140,6 +142,7 @@ impl FlowSolver {
             mu: grid.zeros(),
             darcy: grid.zeros(),
             sigma: None,
+            marangoni: true,
             curvature: grid.zeros(),
             force: [grid.zeros(), grid.zeros(), grid.zeros()],
             p_op: Stencil7::zeros(&pg),
@@ -311,6 +314,9 @@ impl FlowSolver {
                             // σ at the face: the mean of the two cells' σ(T) (Eq. 23), or the constant
                             let sigma_f = self.sigma.as_ref().map_or(sigma, |s| 0.5 * (s[l] + s[c]));
                             self.force[a][c] = sigma_f * kappa * (g_of(metal[c]) - g_of(metal[l])) / h;
+                        }
+                        if let (true, Some(sg)) = (self.marangoni, self.sigma.as_ref()) {
+                            self.force[a][c] += marangoni_face(metal, sg, c, l, a, s, h, (rm, rg));
                         }
                     }
                 }
@@ -806,6 +812,43 @@ impl FlowSolver {
         pressure.copy_from_slice(&phi);
         stats
     }
+}
+
+/// Marangoni stress of Eq. 20 (third term) at the `a`-face between cells `l` and `c`, N/m³:
+///
+/// ```text
+///   f = (∇σ − n (n·∇σ)) |∇α₁| 2ρ/ρ_sum,   ∇σ = (dσ/dT) ∇T,   n = ∇α₁/|∇α₁|
+/// ```
+///
+/// with ∇σ taken from the cells' σ(T) (so the piecewise Eq. 23 is differentiated as it is),
+/// the gradients at the face by the difference across it along `a` and the mean of the two
+/// cells' central differences across, and ρ of the face's mean fraction.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn marangoni_face(metal: &[f64], sigma: &[f64], c: usize, l: usize, a: usize, s: [usize; 3], h: f64, rho: (f64, f64)) -> f64 {
+    let mut g_alpha = [0.0; 3];
+    let mut g_sigma = [0.0; 3];
+    for b in 0..3 {
+        if b == a {
+            g_alpha[b] = (metal[c] - metal[l]) / h;
+            g_sigma[b] = (sigma[c] - sigma[l]) / h;
+        } else {
+            let sb = s[b];
+            let across = |f: &[f64]| 0.25 * (f[c + sb] - f[c - sb] + f[l + sb] - f[l - sb]) / h;
+            g_alpha[b] = across(metal);
+            g_sigma[b] = across(sigma);
+        }
+    }
+    let mag = (g_alpha[0] * g_alpha[0] + g_alpha[1] * g_alpha[1] + g_alpha[2] * g_alpha[2]).sqrt();
+    if mag == 0.0 {
+        return 0.0;
+    }
+    let n_dot = (g_alpha[0] * g_sigma[0] + g_alpha[1] * g_sigma[1] + g_alpha[2] * g_sigma[2]) / mag;
+    let tangential = g_sigma[a] - g_alpha[a] / mag * n_dot;
+    let (rm, rg) = rho;
+    let alpha_f = 0.5 * (metal[c] + metal[l]);
+    let weight = 2.0 * (rg + alpha_f * (rm - rg)) / (rm + rg);
+    tangential * mag * weight
 }
 
 /// Copies the low periodic face values (index 0 along `a`) to their twins at index n.

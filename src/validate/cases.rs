@@ -64,6 +64,11 @@ pub const CASES: &[CaseDef] = &[
         run: darcy_channel,
     },
     CaseDef {
+        name: "thermocapillary",
+        about: "Marangoni-driven return flow in a liquid layer under an imposed temperature gradient, against the analytic profile",
+        run: thermocapillary,
+    },
+    CaseDef {
         name: "hertz-impact",
         about: "DEM: undamped Hertz impacts, sphere-sphere and sphere-wall (contact time, overlap)",
         run: super::dem::hertz_impact,
@@ -227,7 +232,14 @@ fn static_drop(size: Size, plots: Option<&Path>) -> Result<Outcome, String> {
     let mut hot = Simulation::new(setup);
     drive_recording("static-drop", &mut hot, |_| ())?;
     let jump = drop_pressure_jump(&hot, [1e-3, 0.0, 1e-3], radius, 2);
-    out.checks.push(Check::relative("static-drop", "pressure jump 2D with σ(T) of Eq. 23 at 1900 K (σ/R)", "Pa", 0.07 / radius, jump, 0.02));
+    out.checks.push(Check::relative(
+        "static-drop",
+        "pressure jump 2D with σ(T) of Eq. 23 at 1900 K (σ/R)",
+        "Pa",
+        0.07 / radius,
+        jump,
+        0.02,
+    ));
     let log_history: Vec<(f64, f64)> = history.iter().filter(|p| p.1 > 0.0).map(|p| (p.0, p.1.log10())).collect();
     out.plots.extend(plot(plots, "static-drop.png", |path| {
         compare_png(
@@ -943,6 +955,143 @@ fn darcy_channel(size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
             0.2,
         ));
     }
+    Ok(out)
+}
+
+/// A liquid layer (d = 1 mm; ρ = 1000 kg/m³, μ = 0.1 Pa s) under a gas layer of the same
+/// depth (ρ = 1, μ = 1e-3, slip lid) in a 2D cavity 10 d long, `cells` cells across d, the end
+/// walls held at 1950 and 1850 K (above the liquidus: dσ/dT = −1e-4 N/(m K) acts), both
+/// fluids with diffusivity 1e-4 m²/s so the temperature stays linear (Péclet 0.03). Strong
+/// gravity (1000 m/s²) supplies the return flow's pressure gradient 3τ/(2d) with an interface
+/// tilt of 1.5e-3 (15 µm over the cavity), as the analytic solution assumes a flat surface.
+pub fn thermocapillary_case(cells: usize) -> String {
+    let d = 1e-3;
+    let h = d / cells as f64;
+    format!(
+        r#"title = "thermocapillary return flow, d/h = {cells}"
+[domain]
+size = [{lx:e}, {h:e}, {lz:e}]
+cell = {h:e}
+substrate_top = {d:e}
+[boundaries]
+z_max = "slip"
+ambient_temperature = 1900.0
+[boundaries.temperature]
+x_min = 1950.0
+x_max = 1850.0
+[time]
+end = {end}
+max_dt = 1e-4
+output_every = 0.01
+[materials.metal]
+density = 1000.0
+heat_capacity = 1000.0
+conductivity = 100.0
+solidus = 1700.0
+liquidus = 1800.0
+latent_heat_fusion = 0.0
+viscosity = 0.1
+solid_viscosity = 0.1
+surface_tension = 0.02
+surface_tension_gradient = -1e-4
+[materials.gas]
+density = 1.0
+heat_capacity = 1000.0
+conductivity = 0.1
+viscosity = 1e-3
+[vof]
+scheme = "isoadvector"
+[physics]
+flow = true
+melting = false
+convection = false
+radiation = false
+gravity = [0.0, 0.0, -1000.0]
+[output]
+fields = false
+plots = false
+"#,
+        lx = 10.0 * d,
+        lz = 2.0 * d,
+        end = 0.06
+    )
+}
+
+fn thermocapillary(size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    let cells = match size {
+        Size::Ci => 16,
+        Size::Full => 32,
+    };
+    let (d, mu, dsigma_dt) = (1e-3, 0.1, -1e-4);
+    let setup = load_str(&thermocapillary_case(cells), "thermocapillary").map_err(|e| e.to_string())?;
+    let mut sim = Simulation::new(setup);
+    // start from the steady conduction profile between the end walls
+    let g = sim.setup.grid.clone();
+    let length = g.n[0] as f64 * g.cell;
+    for k in 0..g.n[2] {
+        for i in 0..g.n[0] {
+            sim.state.temperature[g.idx(i, 0, k)] = 1950.0 - 100.0 * g.center(i, 0, k)[0] / length;
+        }
+    }
+    sim.restart_temperature();
+    let (_, secs) = drive_recording("thermocapillary", &mut sim, |_| ())?;
+    // far from the end walls the layer carries the return flow of a surface shear τ = dσ/dx:
+    // u(ζ) = τ d/(4μ) (3ζ² − 2ζ), ζ = z/d (no slip below, zero net flux)
+    let tau = dsigma_dt * (-100.0 / length);
+    let u_s = tau * d / (4.0 * mu);
+    let i = g.n[0] / 2;
+    // the column at mid-cavity: cell-centred u (mean of the two x-faces), the interface height
+    // Σα h, and u interpolated there between cell centres
+    let column: Vec<(f64, f64, f64)> = (0..g.n[2])
+        .map(|k| {
+            let c = g.idx(i, 0, k);
+            (g.center(i, 0, k)[2], 0.5 * (sim.state.velocity[0][c] + sim.state.velocity[0][c + 1]), sim.state.metal[c])
+        })
+        .collect();
+    let surface: f64 = column.iter().map(|p| p.2).sum::<f64>() * g.cell;
+    // the liquid below the interface band (the CSF stress acts within about a cell of the
+    // surface): its profile against the exact one, and the surface speed of the exact
+    // profile's shape fitted to it, A = Σ u φ / Σ φ², φ = 3ζ² − 2ζ
+    let (mut worst, mut num, mut den) = (0.0f64, 0.0, 0.0);
+    let mut band_top = 0.0f64;
+    for &(z, u, _) in &column {
+        let zeta = z / d;
+        let phi = 3.0 * zeta * zeta - 2.0 * zeta;
+        if z < surface - 1.5 * g.cell {
+            worst = worst.max((u - u_s * phi).abs());
+            num += u * phi;
+            den += phi * phi;
+        } else if z < surface {
+            band_top = u;
+        }
+    }
+    let top = num / den;
+    out.checks.push(Check::relative(
+        "thermocapillary",
+        &format!("surface speed of the fitted profile at mid-cavity, d/h = {cells}"),
+        "m/s",
+        u_s,
+        top,
+        0.05,
+    ));
+    out.checks.push(Check::bound(
+        "thermocapillary",
+        &format!("liquid profile below the interface band, d/h = {cells}: max |u − u_exact| / u_s"),
+        "1",
+        0.0,
+        worst / u_s,
+        worst / u_s,
+        0.05,
+    ));
+    out.notes.push(format!(
+        "τ = dσ/dT dT/dx = {tau:.3} N/m², u_s = τd/4μ = {u_s:.4e} m/s, Re = {:.3}; interface at {:.4} mm; top liquid cell (in the stress band) {:.4e} m/s = {:.3} u_s; {} steps in {secs:.1} s",
+        1000.0 * u_s * d / mu,
+        surface * 1e3,
+        band_top,
+        band_top / u_s,
+        sim.state.step
+    ));
     Ok(out)
 }
 
