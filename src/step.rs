@@ -115,10 +115,13 @@ impl Simulation {
             if thermal_on {
                 let (m, ga, v) = (&self.setup.metal, &self.setup.gas, &self.setup.vapor);
                 let (metal, gas, vapor, temperature) = (&s.metal, &s.gas, &s.vapor, &s.temperature);
+                let p0 = self.setup.case.boundaries.ambient_pressure;
+                let recoil = self.setup.case.physics.recoil;
                 flow.set_thermal_properties(|c| {
                     let t = temperature[c];
                     let mu = metal[c] * m.mushy_viscosity(t) + gas[c] * ga.viscosity.at(t) + vapor[c] * v.viscosity.at(t);
-                    [mu, m.surface_tension_at(t), m.darcy_coefficient(metal[c], t)]
+                    let p_r = if recoil { m.recoil_pressure(t, p0) } else { 0.0 };
+                    [mu, m.surface_tension_at(t), m.darcy_coefficient(metal[c], t), p_r]
                 });
             }
             // (8) Momentum and pressure (Eq. 20): predictor and projection.

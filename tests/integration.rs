@@ -344,6 +344,13 @@ fn verification_thermocapillary() {
     assert_case_passes("thermocapillary");
 }
 
+/// Recoil pressure on a flat liquid surface at a uniform 3300 K is balanced by the pressure
+/// jump 0.54 p0 exp(L_v M (T − T_LV)/(R T T_LV)), the surface at rest.
+#[test]
+fn verification_recoil_flat() {
+    assert_case_passes("recoil-flat");
+}
+
 /// A capillary wave at λ/h = 32 against Prosperetti's exact amplitude: largest deviation
 /// below 5 % of a₀ over t ω₀ ≤ 25 (measured: 1.7 %).
 #[test]

@@ -510,6 +510,9 @@ pub struct Physics {
     /// Marangoni stress dσ/dT along the interface (Eq. 20, third term), with flow and thermal.
     #[serde(default = "yes")]
     pub marangoni: bool,
+    /// Recoil pressure on the metal surface (Eq. 20, fourth term), with flow and thermal.
+    #[serde(default = "yes")]
+    pub recoil: bool,
     /// Gravity, m/s² (used by the flow solver).
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 3],
@@ -529,6 +532,7 @@ impl Default for Physics {
             radiation: true,
             evaporation: false,
             marangoni: true,
+            recoil: true,
             gravity: default_gravity(),
         }
     }

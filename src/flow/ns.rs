@@ -94,6 +94,9 @@ pub struct FlowSolver {
     sigma: Option<Vec<f64>>,
     /// Whether the Marangoni stress (Eq. 20, third term) acts (it needs σ(T)).
     pub marangoni: bool,
+    /// Recoil pressure of each cell at its temperature, Pa (Eq. 20, fourth term), when set
+    /// by [`FlowSolver::set_thermal_properties`].
+    recoil: Option<Vec<f64>>,
     /// Interface curvature of the metal, 1/m (output field).
     pub curvature: Vec<f64>,
     force: [Vec<f64>; 3],
@@ -143,6 +146,7 @@ impl FlowSolver {
             darcy: grid.zeros(),
             sigma: None,
             marangoni: true,
+            recoil: None,
             curvature: grid.zeros(),
             force: [grid.zeros(), grid.zeros(), grid.zeros()],
             p_op: Stencil7::zeros(&pg),
@@ -173,20 +177,27 @@ impl FlowSolver {
 
     /// The temperature-dependent properties of a run with the energy equation, after
     /// [`FlowSolver::update_properties`]: `cell(c)` gives [viscosity (Pa s), surface tension
-    /// (N/m), Darcy coefficient (kg/(m³ s))] of cell c.
-    pub fn set_thermal_properties(&mut self, cell: impl Fn(usize) -> [f64; 3] + Sync) {
+    /// (N/m), Darcy coefficient (kg/(m³ s)), recoil pressure (Pa)] of cell c.
+    pub fn set_thermal_properties(&mut self, cell: impl Fn(usize) -> [f64; 4] + Sync) {
         let g = self.grid.clone();
         let sigma = self.sigma.get_or_insert_with(|| g.zeros());
-        let (mu, sg, dc) = (SharedMut(self.mu.as_mut_ptr()), SharedMut(sigma.as_mut_ptr()), SharedMut(self.darcy.as_mut_ptr()));
+        let recoil = self.recoil.get_or_insert_with(|| g.zeros());
+        let (mu, sg, dc, pr) = (
+            SharedMut(self.mu.as_mut_ptr()),
+            SharedMut(sigma.as_mut_ptr()),
+            SharedMut(self.darcy.as_mut_ptr()),
+            SharedMut(recoil.as_mut_ptr()),
+        );
         (0..g.n[2]).into_par_iter().for_each(|k| {
             for j in 0..g.n[1] {
                 for c in g.row(j, k) {
-                    let [m, s, d] = cell(c);
+                    let [m, s, d, p] = cell(c);
                     // SAFETY: plane k is written by this task only.
                     unsafe {
                         *mu.at(c) = m;
                         *sg.at(c) = s;
                         *dc.at(c) = d;
+                        *pr.at(c) = p;
                     }
                 }
             }
@@ -194,6 +205,7 @@ impl FlowSolver {
         g.fill_zero_gradient_halos(&mut self.mu);
         g.fill_zero_gradient_halos(sigma);
         g.fill_zero_gradient_halos(&mut self.darcy);
+        g.fill_zero_gradient_halos(recoil);
     }
 
     /// Largest surface tension in the domain, N/m.
@@ -278,7 +290,8 @@ impl FlowSolver {
         for f in &mut self.force {
             f.iter_mut().for_each(|v| *v = 0.0);
         }
-        if self.sigma_max() <= 0.0 {
+        let recoil_on = self.recoil.as_ref().is_some_and(|r| self.grid.max(r) > 0.0);
+        if self.sigma_max() <= 0.0 && !recoil_on {
             return;
         }
         curvature(&self.grid, metal, &mut self.curvature);
@@ -317,6 +330,11 @@ impl FlowSolver {
                         }
                         if let (true, Some(sg)) = (self.marangoni, self.sigma.as_ref()) {
                             self.force[a][c] += marangoni_face(metal, sg, c, l, a, s, h, (rm, rg));
+                        }
+                        if let (true, Some(pr)) = (recoil_on, self.recoil.as_ref()) {
+                            // Eq. 20, fourth term: p_r n |∇α₁| 2ρ/ρ_sum = p_r ∇G(α₁), pushing
+                            // the surface into the metal (n points into it), with p_r at the face
+                            self.force[a][c] += 0.5 * (pr[l] + pr[c]) * (g_of(metal[c]) - g_of(metal[l])) / h;
                         }
                     }
                 }

@@ -204,6 +204,17 @@ impl Material {
         self.permeability_coefficient * solid * solid / (molten * molten * molten + self.darcy_constant)
     }
 
+    /// Recoil pressure 0.54 p0 exp(L_v M (T − T_LV)/(R T T_LV)) at `t` (K) for the ambient
+    /// pressure `p0` (Pa), Pa (Eq. 20, fourth term; Anisimov's 0.54 with Clausius–Clapeyron).
+    /// Zero for a material without a boiling point or latent heat of vaporisation.
+    pub fn recoil_pressure(&self, t: f64, p0: f64) -> f64 {
+        if self.boiling <= 0.0 || self.latent_heat_vaporization <= 0.0 || t <= 0.0 {
+            return 0.0;
+        }
+        let exponent = self.latent_heat_vaporization * self.molar_mass * (t - self.boiling) / (GAS_CONSTANT * t * self.boiling);
+        0.54 * p0 * exponent.min(700.0).exp()
+    }
+
     /// Surface tension, Eq. 23 with the continuity reading of ERRATA.md, N/m.
     pub fn surface_tension_at(&self, t: f64) -> f64 {
         surface_tension(t, self.solidus, self.liquidus, self.surface_tension, self.surface_tension_gradient)

@@ -69,6 +69,11 @@ pub const CASES: &[CaseDef] = &[
         run: thermocapillary,
     },
     CaseDef {
+        name: "recoil-flat",
+        about: "recoil pressure on a flat Ti-6Al-4V surface at a uniform 3300 K: pressure jump against 0.54 p0 exp(…)",
+        run: recoil_flat,
+    },
+    CaseDef {
         name: "hertz-impact",
         about: "DEM: undamped Hertz impacts, sphere-sphere and sphere-wall (contact time, overlap)",
         run: super::dem::hertz_impact,
@@ -1092,6 +1097,61 @@ fn thermocapillary(size: Size, _plots: Option<&Path>) -> Result<Outcome, String>
         band_top / u_s,
         sim.state.step
     ));
+    Ok(out)
+}
+
+/// A 2D closed box (200 × 100 µm, 5 µm cells), the lower half liquid Ti-6Al-4V under argon,
+/// everything at a uniform 3300 K (167 K above T_LV), no gravity, no losses.
+pub fn recoil_flat_case() -> String {
+    r#"title = "recoil pressure on a flat surface"
+[domain]
+size = [2e-4, 5e-6, 1e-4]
+cell = 5e-6
+substrate_top = 5e-5
+[boundaries]
+ambient_temperature = 3300.0
+[time]
+end = 1e-6
+max_dt = 5e-8
+output_every = 1e-6
+[physics]
+flow = true
+convection = false
+radiation = false
+gravity = [0.0, 0.0, 0.0]
+[output]
+fields = false
+plots = false
+"#
+    .to_string()
+}
+
+fn recoil_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    let (sim, _) = simulate("recoil-flat", &recoil_flat_case())?;
+    let g = &sim.setup.grid;
+    let expected = sim.setup.metal.recoil_pressure(3300.0, sim.setup.case.boundaries.ambient_pressure);
+    // mean pressure of the metal cells more than two cells below the surface minus that of
+    // the gas cells more than two cells above it
+    let (mut pm, mut nm, mut pg, mut ng) = (0.0, 0, 0.0, 0);
+    for k in 0..g.n[2] {
+        let z = g.center(0, 0, k)[2];
+        for i in 0..g.n[0] {
+            let p = sim.state.pressure[g.idx(i, 0, k)];
+            if z < 5e-5 - 2.0 * g.cell {
+                pm += p;
+                nm += 1;
+            } else if z > 5e-5 + 2.0 * g.cell {
+                pg += p;
+                ng += 1;
+            }
+        }
+    }
+    let jump = pm / nm as f64 - pg / ng as f64;
+    out.checks.push(Check::relative("recoil-flat", "pressure jump across the surface at 3300 K", "Pa", expected, jump, 1e-3));
+    let speed = sim.metrics().max_velocity_m_s;
+    out.checks.push(Check::bound("recoil-flat", "largest speed (the surface stays at rest)", "m/s", 0.0, speed, speed, 1e-6));
+    out.notes.push(format!("0.54 p0 exp(L_v M (T − T_LV)/(R T T_LV)) = {expected:.1} Pa; {} steps", sim.state.step));
     Ok(out)
 }
 
