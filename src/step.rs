@@ -200,7 +200,8 @@ impl Simulation {
             vapor_table: &self.tables.vapor,
         };
         let t_in = self.setup.case.boundaries.ambient_temperature;
-        let out = self.thermal.advect(&phases, &s.flux, faces, dt, t_in, &mut s.temperature, &mut s.enthalpy);
+        let start = self.moving_before.as_ref().expect("the fields of the step start are kept when the phases move");
+        let out = self.thermal.advect(&phases, &s.flux, faces, (&start.metal, &start.vapor), dt, t_in, &mut s.temperature, &mut s.enthalpy);
         s.budget.advected_out += self.comm.sum(out);
         self.comm.exchange_halos(&self.setup.grid, &mut s.temperature);
         self.thermal.update_interface(&s.metal);

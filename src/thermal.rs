@@ -269,6 +269,9 @@ pub struct ThermalSolver {
     surface: Vec<SurfaceCell>,
     /// Energy through each face in the advection of a step, J (allocated on first use).
     energy_flux: Option<[Vec<f64>; 3]>,
+    /// Enthalpy per volume with which metal, vapour and gas leave each cell in the
+    /// advection, J/m³ (allocated on first use).
+    leaving_energy: Option<[Vec<f64>; 3]>,
     fixed: Vec<FixedFace>,
     mg: Multigrid,
     pcg: Pcg,
@@ -317,6 +320,7 @@ impl ThermalSolver {
             conductivity: grid.zeros(),
             surface: Vec::new(),
             energy_flux: None,
+            leaving_energy: None,
             fixed,
             mg: Multigrid::new(&solver_grid, MultigridParams::default()),
             solver_grid,
@@ -374,6 +378,10 @@ impl ThermalSolver {
     ///
     /// so energy moves with the phase that carries it (a cell's gas does not receive the
     /// metal's enthalpy when the interface passes) and a uniform temperature stays uniform.
+    /// Where the VOF step's bounding changed a fraction beyond what its face volumes moved
+    /// (α^{n+1} ≠ α^n − Σ±ΔV/V, from `before` = (metal, vapour) at the step start), that
+    /// volume is given its phase's enthalpy at the cell's temperature in place of gas, so the
+    /// bounding changes mass (as the mass errors report) but never the temperature.
     /// Open (outflow) faces let ambient gas in at `inflow_temperature` (K) and whatever
     /// leaves out. `phases` holds the fractions after the advection. Needs a step Courant
     /// number of at most 1. Returns the energy out through open faces, J (local).
@@ -383,6 +391,7 @@ impl ThermalSolver {
         phases: &Phases,
         flux: &[Vec<f64>; 3],
         face_volumes: &[[Vec<f64>; 3]; 2],
+        before: (&[f64], &[f64]),
         dt: f64,
         inflow_temperature: f64,
         temperature: &mut [f64],
@@ -392,11 +401,79 @@ impl ThermalSolver {
         let n = g.n;
         let s = g.stride();
         let energy_flux = self.energy_flux.get_or_insert_with(|| [g.zeros(), g.zeros(), g.zeros()]);
+        let leaving = self.leaving_energy.get_or_insert_with(|| [g.zeros(), g.zeros(), g.zeros()]);
         let t_ro: &[f64] = temperature;
+        let tables = [phases.metal_table, phases.vapor_table, phases.gas_table];
+        // Volume of phase p (metal, vapour, gas) through face (a, f) in the step, m³ along +axis.
+        let phase_volume = |p: usize, a: usize, f: usize| -> f64 {
+            match p {
+                0 => face_volumes[0][a][f],
+                1 => face_volumes[1][a][f],
+                _ => flux[a][f] * dt - face_volumes[0][a][f] - face_volumes[1][a][f],
+            }
+        };
+        // Whether face index q along axis a is a non-periodic boundary face.
+        let boundary = |a: usize, q: usize| !g.periodic[a] && (q == 0 || q == n[a]);
+        // (1) The enthalpy per volume with which each phase leaves each cell: e_p(T_c) for
+        // what the cell held at the step start; where more of the phase leaves than it held
+        // (it flowed through within the step, as a thin film or a small drop does), the
+        // excess leaves with the mean enthalpy of what came in. Every face then carries its
+        // donor's value (conservative), and a cell never gives more than it held plus got.
+        {
+            let ptrs = [SharedMut(leaving[0].as_mut_ptr()), SharedMut(leaving[1].as_mut_ptr()), SharedMut(leaving[2].as_mut_ptr())];
+            let vol = g.cell_volume();
+            (0..n[2]).into_par_iter().for_each(|k| {
+                for j in 0..n[1] {
+                    let row = g.row(j, k);
+                    for c in row.clone() {
+                        let ijk = [c - row.start, j, k];
+                        let t_c = t_ro[c];
+                        let held = [before.0[c], before.1[c], 1.0 - before.0[c] - before.1[c]];
+                        for p in 0..3 {
+                            let (mut out, mut inflow, mut e_in) = (0.0, 0.0, 0.0);
+                            for a in 0..3 {
+                                // low face: positive enters from c − s; high face: positive leaves
+                                let lo = phase_volume(p, a, c);
+                                let hi = phase_volume(p, a, c + s[a]);
+                                if lo < 0.0 {
+                                    out -= lo;
+                                } else if lo > 0.0 {
+                                    let t_up = if boundary(a, ijk[a]) { inflow_temperature } else { t_ro[c - s[a]] };
+                                    inflow += lo;
+                                    e_in += lo * tables[p].energy(t_up);
+                                }
+                                if hi > 0.0 {
+                                    out += hi;
+                                } else if hi < 0.0 {
+                                    let t_up = if boundary(a, ijk[a] + 1) { inflow_temperature } else { t_ro[c + s[a]] };
+                                    inflow -= hi;
+                                    e_in -= hi * tables[p].energy(t_up);
+                                }
+                            }
+                            let own = tables[p].energy(t_c);
+                            let content = held[p].max(0.0) * vol;
+                            let value = if out > content && inflow > 0.0 {
+                                let through = (out - content).min(inflow);
+                                (content * own + through * (e_in / inflow) + (out - content - through) * own) / out
+                            } else {
+                                own
+                            };
+                            // SAFETY: plane k of each array is written by this task only.
+                            unsafe { *ptrs[p].at(c) = value };
+                        }
+                    }
+                }
+            });
+            for l in leaving.iter_mut() {
+                g.fill_zero_gradient_halos(l);
+            }
+        }
+        // (2) Face energies: each phase's volume times its donor's leaving enthalpy; through
+        // an open face from outside, ambient gas at `inflow_temperature`.
+        let leaving = &*leaving;
         for a in 0..3 {
             let (b1, b2) = [(1, 2), (0, 2), (0, 1)][a];
             let out = SharedMut(energy_flux[a].as_mut_ptr());
-            let (dm, dvap) = (&face_volumes[0][a], &face_volumes[1][a]);
             let periodic = g.periodic[a];
             (0..=n[2]).into_par_iter().for_each(|k| {
                 for j in 0..=n[1] {
@@ -406,25 +483,27 @@ impl ThermalSolver {
                             continue;
                         }
                         let c = g.idx(i, j, k);
-                        let vol = flux[a][c] * dt;
                         let (at_lo, at_hi) = (ijk[a] == 0, ijk[a] == n[a]);
-                        let f = if vol == 0.0 || (at_hi && periodic) {
-                            0.0 // the periodic high face is the low one, copied below
-                        } else {
+                        let mut f = 0.0;
+                        if !(at_hi && periodic) {
+                            // (the periodic high face is the low one, copied below)
                             let lo = if at_lo && periodic { c + (n[a] - 1) * s[a] } else { c.wrapping_sub(s[a]) };
-                            let entering_from_outside = !periodic && ((at_lo && vol > 0.0) || (at_hi && vol < 0.0));
-                            let t_d = if entering_from_outside {
-                                inflow_temperature
-                            } else if vol > 0.0 {
-                                t_ro[lo]
-                            } else {
-                                t_ro[c]
-                            };
-                            let (vm, vv) = (dm[c], dvap[c]);
-                            vm * phases.metal_table.energy(t_d)
-                                + vv * phases.vapor_table.energy(t_d)
-                                + (vol - vm - vv) * phases.gas_table.energy(t_d)
-                        };
+                            for p in 0..3 {
+                                let v = phase_volume(p, a, c);
+                                if v == 0.0 {
+                                    continue;
+                                }
+                                let from_outside = !periodic && ((at_lo && v > 0.0) || (at_hi && v < 0.0));
+                                let e = if from_outside {
+                                    tables[p].energy(inflow_temperature)
+                                } else if v > 0.0 {
+                                    leaving[p][lo]
+                                } else {
+                                    leaving[p][c]
+                                };
+                                f += v * e;
+                            }
+                        }
                         // SAFETY: face (a, c) of plane k is written by this task only.
                         unsafe { *out.at(c) = f };
                     }
@@ -451,12 +530,20 @@ impl ThermalSolver {
             for j in 0..n[1] {
                 for c in g.row(j, k) {
                     let net = ef[0][c + s[0]] - ef[0][c] + ef[1][c + s[1]] - ef[1][c] + ef[2][c + s[2]] - ef[2][c];
-                    if net != 0.0 {
+                    // the bounding's share of the fraction changes
+                    let moved = |dv: &[Vec<f64>; 3]| dv[0][c + s[0]] - dv[0][c] + dv[1][c + s[1]] - dv[1][c] + dv[2][c + s[2]] - dv[2][c];
+                    let extra_metal = phases.metal[c] - (before.0[c] - moved(&face_volumes[0]) / vol);
+                    let extra_vapor = phases.vapor[c] - (before.1[c] - moved(&face_volumes[1]) / vol);
+                    if net != 0.0 || extra_metal != 0.0 || extra_vapor != 0.0 {
                         // SAFETY: plane k is written by this task only.
                         unsafe {
-                            let e = *e_ptr.at(c) - net / vol;
+                            let t_c = *t_ptr.at(c);
+                            let e_gas = phases.gas_table.energy(t_c);
+                            let bounding = extra_metal * (phases.metal_table.energy(t_c) - e_gas)
+                                + extra_vapor * (phases.vapor_table.energy(t_c) - e_gas);
+                            let e = *e_ptr.at(c) - net / vol + bounding;
                             *e_ptr.at(c) = e;
-                            *t_ptr.at(c) = phases.temperature(c, e, *t_ptr.at(c));
+                            *t_ptr.at(c) = phases.temperature(c, e, t_c);
                         }
                     }
                 }
