@@ -758,10 +758,14 @@ impl ThermalSolver {
             (SharedMut32(self.op.cx.as_mut_ptr()), SharedMut32(self.op.cy.as_mut_ptr()), SharedMut32(self.op.cz.as_mut_ptr()));
         // Harmonic mean of the two cell conductivities times ΔL (area ΔL², distance ΔL).
         #[inline(always)]
+        // In single precision, like the stored coefficient (4 lanes per vector instead of 2;
+        // the operator is the stored one, so conservation does not depend on this rounding).
         fn harmonic_row(out: &mut [f32], a: &[f64], b: &[f64], h: f64) {
+            let h2 = 2.0 * h as f32;
             for ((o, &ka), &kb) in out.iter_mut().zip(a).zip(b) {
+                let (ka, kb) = (ka as f32, kb as f32);
                 let s = ka + kb;
-                *o = if s > 0.0 { (2.0 * ka * kb / s * h) as f32 } else { 0.0 };
+                *o = if s > 0.0 { h2 * ka * kb / s } else { 0.0 };
             }
         }
         let nx = n[0];
