@@ -416,54 +416,99 @@ impl ThermalSolver {
         let boundary = |a: usize, q: usize| !g.periodic[a] && (q == 0 || q == n[a]);
         // (1) The enthalpy per volume with which each phase leaves each cell: e_p(T_c) for
         // what the cell held at the step start; where more of the phase leaves than it held
-        // (it flowed through within the step, as a thin film or a small drop does), the
-        // excess leaves with the mean enthalpy of what came in. Every face then carries its
-        // donor's value (conservative), and a cell never gives more than it held plus got.
+        // (it flowed through within the step, as a thin film, a small drop or the VOF
+        // bounding's transfers do), the excess leaves with the mean enthalpy of what came in,
+        // which is what its upstream cells let out (found by sweeping the few such cells until
+        // the chains settle). Every face then carries its donor's value (conservative), and a
+        // cell never gives more than it held plus received.
+        let vol = g.cell_volume();
+        // (energy per volume leaving cell c as phase p, given the upstream cells' values
+        // `upstream(cell, T)`), and whether the phase flows through c
+        let leaving_value = |c: usize, ijk: [usize; 3], p: usize, upstream: &dyn Fn(usize, f64) -> f64| -> (f64, bool) {
+            let held = match p {
+                0 => before.0[c],
+                1 => before.1[c],
+                _ => 1.0 - before.0[c] - before.1[c],
+            };
+            let (mut out, mut inflow, mut e_in) = (0.0, 0.0, 0.0);
+            for a in 0..3 {
+                // low face: positive enters from below; high face: positive leaves
+                let lo = phase_volume(p, a, c);
+                let hi = phase_volume(p, a, c + s[a]);
+                if lo < 0.0 {
+                    out -= lo;
+                } else if lo > 0.0 {
+                    let e = if boundary(a, ijk[a]) {
+                        tables[p].energy(inflow_temperature)
+                    } else {
+                        let up = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
+                        upstream(up, t_ro[up])
+                    };
+                    inflow += lo;
+                    e_in += lo * e;
+                }
+                if hi > 0.0 {
+                    out += hi;
+                } else if hi < 0.0 {
+                    let e = if boundary(a, ijk[a] + 1) {
+                        tables[p].energy(inflow_temperature)
+                    } else {
+                        let up = if ijk[a] + 1 == n[a] { c - (n[a] - 1) * s[a] } else { c + s[a] };
+                        upstream(up, t_ro[up])
+                    };
+                    inflow -= hi;
+                    e_in -= hi * e;
+                }
+            }
+            let own = tables[p].energy(t_ro[c]);
+            let content = held.max(0.0) * vol;
+            if out > content && inflow > 0.0 {
+                let through = (out - content).min(inflow);
+                ((content * own + through * (e_in / inflow) + (out - content - through) * own) / out, true)
+            } else {
+                (own, false)
+            }
+        };
         {
             let ptrs = [SharedMut(leaving[0].as_mut_ptr()), SharedMut(leaving[1].as_mut_ptr()), SharedMut(leaving[2].as_mut_ptr())];
-            let vol = g.cell_volume();
-            (0..n[2]).into_par_iter().for_each(|k| {
-                for j in 0..n[1] {
-                    let row = g.row(j, k);
-                    for c in row.clone() {
-                        let ijk = [c - row.start, j, k];
-                        let t_c = t_ro[c];
-                        let held = [before.0[c], before.1[c], 1.0 - before.0[c] - before.1[c]];
-                        for p in 0..3 {
-                            let (mut out, mut inflow, mut e_in) = (0.0, 0.0, 0.0);
-                            for a in 0..3 {
-                                // low face: positive enters from c − s; high face: positive leaves
-                                let lo = phase_volume(p, a, c);
-                                let hi = phase_volume(p, a, c + s[a]);
-                                if lo < 0.0 {
-                                    out -= lo;
-                                } else if lo > 0.0 {
-                                    let t_up = if boundary(a, ijk[a]) { inflow_temperature } else { t_ro[c - s[a]] };
-                                    inflow += lo;
-                                    e_in += lo * tables[p].energy(t_up);
-                                }
-                                if hi > 0.0 {
-                                    out += hi;
-                                } else if hi < 0.0 {
-                                    let t_up = if boundary(a, ijk[a] + 1) { inflow_temperature } else { t_ro[c + s[a]] };
-                                    inflow -= hi;
-                                    e_in -= hi * tables[p].energy(t_up);
+            // first estimate: upstream cells let their phase out at their own temperature
+            let through: Vec<Vec<(usize, [usize; 3], usize)>> = (0..n[2])
+                .into_par_iter()
+                .map(|k| {
+                    let mut list = Vec::new();
+                    for j in 0..n[1] {
+                        let row = g.row(j, k);
+                        for c in row.clone() {
+                            let ijk = [c - row.start, j, k];
+                            for p in 0..3 {
+                                let (value, passes) = leaving_value(c, ijk, p, &|_, t| tables[p].energy(t));
+                                // SAFETY: plane k of each array is written by this task only.
+                                unsafe { *ptrs[p].at(c) = value };
+                                if passes {
+                                    list.push((c, ijk, p));
                                 }
                             }
-                            let own = tables[p].energy(t_c);
-                            let content = held[p].max(0.0) * vol;
-                            let value = if out > content && inflow > 0.0 {
-                                let through = (out - content).min(inflow);
-                                (content * own + through * (e_in / inflow) + (out - content - through) * own) / out
-                            } else {
-                                own
-                            };
-                            // SAFETY: plane k of each array is written by this task only.
-                            unsafe { *ptrs[p].at(c) = value };
                         }
                     }
+                    list
+                })
+                .collect();
+            let through: Vec<(usize, [usize; 3], usize)> = through.into_iter().flatten().collect();
+            // then the flow-through cells take what their upstream cells actually let out,
+            // swept in grid order until nothing changes (chains of a few cells)
+            for _sweep in 0..16 {
+                let mut changed = false;
+                for &(c, ijk, p) in &through {
+                    let (value, _) = leaving_value(c, ijk, p, &|up, _| leaving[p][up]);
+                    if value != leaving[p][c] {
+                        changed = true;
+                        leaving[p][c] = value;
+                    }
                 }
-            });
+                if !changed {
+                    break;
+                }
+            }
             for l in leaving.iter_mut() {
                 g.fill_zero_gradient_halos(l);
             }
