@@ -52,11 +52,20 @@ pub struct Vof {
     /// +axis), kept when [`Vof::track_face_volumes`] was called: the energy equation moves
     /// each phase's enthalpy with them.
     pub face_volumes: Option<[[Vec<f64>; 3]; 2]>,
+    /// Whether the vapour's face volumes are all zero already (no vapour last step).
+    vapor_faces_zero: bool,
 }
 
 impl Vof {
     pub fn new(grid: &Grid, scheme: Scheme) -> Self {
-        Vof { scheme, iso: IsoAdvector::new(grid), mules: Mules::new(grid), upper: grid.zeros(), face_volumes: None }
+        Vof {
+            scheme,
+            iso: IsoAdvector::new(grid),
+            mules: Mules::new(grid),
+            upper: grid.zeros(),
+            face_volumes: None,
+            vapor_faces_zero: true,
+        }
     }
 
     /// Keeps the phase volumes through the faces of every step (see `face_volumes`).
@@ -122,11 +131,12 @@ impl Vof {
                 report.vapor_clipped = r.clipped_volume;
                 report.vapor_outflow = r.outflow_volume;
             }
-        } else if let Some(f) = faces.as_mut() {
+        } else if let (Some(f), false) = (faces.as_mut(), self.vapor_faces_zero) {
             for a in &mut f[1] {
                 a.iter_mut().for_each(|v| *v = 0.0);
             }
         }
+        self.vapor_faces_zero = !any_vapor;
         self.face_volumes = faces;
         for ((g, m), v) in gas.iter_mut().zip(metal.iter()).zip(vapor.iter()) {
             *g = 1.0 - m - v;
