@@ -622,6 +622,10 @@ impl Simulation {
             laser_power_w: incident,
             escaped_power_w: self.last.escaped_power,
             residual_power_w: self.last.residual_power,
+            max_melt_speed_m_s: self.comm.max(crate::flow::max_cell_speed_where(g, &s.flux, |c| {
+                s.metal[c] >= 0.5 && self.setup.case.physics.thermal && m.liquid_fraction(s.temperature[c]) > 0.0
+            })),
+            max_vapor_speed_m_s: self.comm.max(crate::flow::max_cell_speed_where(g, &s.flux, |c| s.vapor[c] >= 0.5)),
         }
     }
 }

@@ -46,10 +46,14 @@ pub struct Metrics {
     /// Laser power of rays the tracer stopped following (threshold, caps), W.
     #[serde(rename = "residual_power_W")]
     pub residual_power_w: f64,
+    /// Largest cell speed in molten metal (metal fraction ≥ 0.5, liquid fraction > 0), m/s.
+    pub max_melt_speed_m_s: f64,
+    /// Largest cell speed in vapour (vapour fraction ≥ 0.5), m/s.
+    pub max_vapor_speed_m_s: f64,
 }
 
 /// Column names of `metrics.csv`, in order (the particle columns follow DESIGN.md's).
-pub const METRIC_COLUMNS: [&str; 22] = [
+pub const METRIC_COLUMNS: [&str; 24] = [
     "time_s",
     "step",
     "dt_s",
@@ -72,6 +76,8 @@ pub const METRIC_COLUMNS: [&str; 22] = [
     "laser_power_W",
     "escaped_power_W",
     "residual_power_W",
+    "max_melt_speed_m_s",
+    "max_vapor_speed_m_s",
 ];
 
 impl Metrics {
@@ -108,11 +114,13 @@ impl Metrics {
             laser_power_w: self.laser_power_w.max(o.laser_power_w),
             escaped_power_w: self.escaped_power_w.max(o.escaped_power_w),
             residual_power_w: self.residual_power_w.max(o.residual_power_w),
+            max_melt_speed_m_s: self.max_melt_speed_m_s.max(o.max_melt_speed_m_s),
+            max_vapor_speed_m_s: self.max_vapor_speed_m_s.max(o.max_vapor_speed_m_s),
         }
     }
 
     /// Values in [`METRIC_COLUMNS`] order.
-    pub fn values(&self) -> [f64; 22] {
+    pub fn values(&self) -> [f64; 24] {
         [
             self.time_s,
             self.step as f64,
@@ -136,6 +144,8 @@ impl Metrics {
             self.laser_power_w,
             self.escaped_power_w,
             self.residual_power_w,
+            self.max_melt_speed_m_s,
+            self.max_vapor_speed_m_s,
         ]
     }
 }
