@@ -116,12 +116,14 @@ impl Simulation {
                 let (m, ga, v) = (&self.setup.metal, &self.setup.gas, &self.setup.vapor);
                 let (metal, gas, vapor, temperature) = (&s.metal, &s.gas, &s.vapor, &s.temperature);
                 let p0 = self.setup.case.boundaries.ambient_pressure;
-                let recoil = self.setup.case.physics.recoil;
+                let (recoil, buoyancy) = (self.setup.case.physics.recoil, self.setup.case.physics.buoyancy);
+                let rho_metal = flow.props.density[0];
                 flow.set_thermal_properties(|c| {
                     let t = temperature[c];
                     let mu = metal[c] * m.mushy_viscosity(t) + gas[c] * ga.viscosity.at(t) + vapor[c] * v.viscosity.at(t);
                     let p_r = if recoil { m.recoil_pressure(t, p0) } else { 0.0 };
-                    [mu, m.surface_tension_at(t), m.darcy_coefficient(metal[c], t), p_r]
+                    let drho = if buoyancy { metal[c] * (m.density.at(t) - rho_metal) } else { 0.0 };
+                    [mu, m.surface_tension_at(t), m.darcy_coefficient(metal[c], t), p_r, drho]
                 });
             }
             // (8) Momentum and pressure (Eq. 20): predictor and projection.

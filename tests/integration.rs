@@ -351,6 +351,13 @@ fn verification_recoil_flat() {
     assert_case_passes("recoil-flat");
 }
 
+/// Buoyancy: the differentially heated cavity's mean Nusselt number within 5 % of de Vahl
+/// Davis (1983) at Ra = 1e3 and 1e4 (32²: 1.9 % and 4.7 %).
+#[test]
+fn verification_natural_convection() {
+    assert_case_passes("natural-convection");
+}
+
 /// A capillary wave at λ/h = 32 against Prosperetti's exact amplitude: largest deviation
 /// below 5 % of a₀ over t ω₀ ≤ 25 (measured: 1.7 %).
 #[test]

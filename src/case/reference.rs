@@ -87,6 +87,7 @@ pub const KEYS: &[KeyDoc] = &[
     k("physics.radiation", "", "true", "bool", "Radiative loss at the metal surface."),
     k("physics.marangoni", "", "true", "bool", "Marangoni stress (dσ/dT)(∇T − n(n·∇T))|∇α₁| 2ρ/ρ_sum on the metal surface (Eq. 20, third term); acts when the flow runs with the energy equation."),
     k("physics.recoil", "", "true", "bool", "Recoil pressure 0.54 p0 exp(L_v M (T − T_LV)/(R T T_LV)) on the metal surface along the normal (Eq. 20, fourth term; p0 = boundaries.ambient_pressure); acts when the flow runs with the energy equation. The evaporation mass loss that goes with it is not in this build."),
+    k("physics.buoyancy", "", "true", "bool", "Buoyancy of the metal: the weight of α₁(ρ₁(T) − ρ₁) (Boussinesq, ρ₁ the metal density at the ambient temperature that the flow uses); acts when the flow runs with the energy equation."),
     k("physics.evaporation", "", "false", "false in this build", "Evaporation (Eqs. 2–6, 19); refused until it exists."),
     k("physics.gravity", "m/s^2", "[0, 0, -9.81]", "finite", "Gravitational acceleration on the fluids (flow solver) and on the grains (DEM)."),
     k("initial.region[].shape", "", "required", "\"box\", \"sphere\", \"cylinder\", \"cone\"", "Shape of an initial region; regions are applied in order after the substrate, cut cells get their exact volume fraction (adaptive sub-cell sampling)."),

@@ -513,6 +513,9 @@ pub struct Physics {
     /// Recoil pressure on the metal surface (Eq. 20, fourth term), with flow and thermal.
     #[serde(default = "yes")]
     pub recoil: bool,
+    /// Buoyancy of the metal through ρ(T) (Boussinesq), with flow and thermal.
+    #[serde(default = "yes")]
+    pub buoyancy: bool,
     /// Gravity, m/s² (used by the flow solver).
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 3],
@@ -533,6 +536,7 @@ impl Default for Physics {
             evaporation: false,
             marangoni: true,
             recoil: true,
+            buoyancy: true,
             gravity: default_gravity(),
         }
     }

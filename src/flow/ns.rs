@@ -97,6 +97,9 @@ pub struct FlowSolver {
     /// Recoil pressure of each cell at its temperature, Pa (Eq. 20, fourth term), when set
     /// by [`FlowSolver::set_thermal_properties`].
     recoil: Option<Vec<f64>>,
+    /// Density change of each cell's metal from the flow's constant metal density,
+    /// α₁ (ρ₁(T) − ρ₁), kg/m³: its weight is the buoyancy (Boussinesq), when set.
+    buoyancy: Option<Vec<f64>>,
     /// Interface curvature of the metal, 1/m (output field).
     pub curvature: Vec<f64>,
     force: [Vec<f64>; 3],
@@ -147,6 +150,7 @@ impl FlowSolver {
             sigma: None,
             marangoni: true,
             recoil: None,
+            buoyancy: None,
             curvature: grid.zeros(),
             force: [grid.zeros(), grid.zeros(), grid.zeros()],
             p_op: Stencil7::zeros(&pg),
@@ -177,27 +181,27 @@ impl FlowSolver {
 
     /// The temperature-dependent properties of a run with the energy equation, after
     /// [`FlowSolver::update_properties`]: `cell(c)` gives [viscosity (Pa s), surface tension
-    /// (N/m), Darcy coefficient (kg/(m³ s)), recoil pressure (Pa)] of cell c.
-    pub fn set_thermal_properties(&mut self, cell: impl Fn(usize) -> [f64; 4] + Sync) {
+    /// (N/m), Darcy coefficient (kg/(m³ s)), recoil pressure (Pa), buoyant density change
+    /// α₁(ρ₁(T) − ρ₁) (kg/m³)] of cell c.
+    pub fn set_thermal_properties(&mut self, cell: impl Fn(usize) -> [f64; 5] + Sync) {
         let g = self.grid.clone();
         let sigma = self.sigma.get_or_insert_with(|| g.zeros());
         let recoil = self.recoil.get_or_insert_with(|| g.zeros());
-        let (mu, sg, dc, pr) = (
+        let buoyancy = self.buoyancy.get_or_insert_with(|| g.zeros());
+        let ptrs = [
             SharedMut(self.mu.as_mut_ptr()),
             SharedMut(sigma.as_mut_ptr()),
             SharedMut(self.darcy.as_mut_ptr()),
             SharedMut(recoil.as_mut_ptr()),
-        );
+            SharedMut(buoyancy.as_mut_ptr()),
+        ];
         (0..g.n[2]).into_par_iter().for_each(|k| {
             for j in 0..g.n[1] {
                 for c in g.row(j, k) {
-                    let [m, s, d, p] = cell(c);
-                    // SAFETY: plane k is written by this task only.
-                    unsafe {
-                        *mu.at(c) = m;
-                        *sg.at(c) = s;
-                        *dc.at(c) = d;
-                        *pr.at(c) = p;
+                    let values = cell(c);
+                    for (p, v) in ptrs.iter().zip(values) {
+                        // SAFETY: plane k is written by this task only.
+                        unsafe { *p.at(c) = v };
                     }
                 }
             }
@@ -206,6 +210,37 @@ impl FlowSolver {
         g.fill_zero_gradient_halos(sigma);
         g.fill_zero_gradient_halos(&mut self.darcy);
         g.fill_zero_gradient_halos(recoil);
+        g.fill_zero_gradient_halos(buoyancy);
+    }
+
+    /// Buoyancy of the metal (Boussinesq): the weight of α₁(ρ₁(T) − ρ₁) at each face, added
+    /// to the face forces, N/m³ (the constant-density weight is the gravity term).
+    fn add_buoyancy(&mut self) {
+        let Some(drho) = self.buoyancy.as_ref() else { return };
+        let g = &self.grid;
+        let (n, s) = (g.n, g.stride());
+        for a in 0..3 {
+            let ga = self.params.gravity[a];
+            if n[a] == 1 || ga == 0.0 {
+                continue;
+            }
+            for k in 0..n[2] {
+                for j in 0..n[1] {
+                    for i in 0..n[0] {
+                        let ijk = [i, j, k];
+                        if ijk[a] == 0 && !g.periodic[a] {
+                            continue;
+                        }
+                        let c = g.idx(i, j, k);
+                        let l = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
+                        self.force[a][c] += 0.5 * (drho[l] + drho[c]) * ga;
+                    }
+                }
+            }
+            if g.periodic[a] {
+                copy_periodic_faces(g, &mut self.force[a], a);
+            }
+        }
     }
 
     /// Largest surface tension in the domain, N/m.
@@ -270,6 +305,7 @@ impl FlowSolver {
         let mut report = FlowReport::default();
         let clock = std::time::Instant::now();
         self.surface_tension(metal);
+        self.add_buoyancy();
         self.pressure_operator(dt);
         report.seconds[0] = clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();

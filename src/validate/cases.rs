@@ -74,6 +74,11 @@ pub const CASES: &[CaseDef] = &[
         run: recoil_flat,
     },
     CaseDef {
+        name: "natural-convection",
+        about: "buoyancy: differentially heated square cavity (de Vahl Davis 1983), mean Nusselt number at Ra = 1e3, 1e4",
+        run: natural_convection,
+    },
+    CaseDef {
         name: "hertz-impact",
         about: "DEM: undamped Hertz impacts, sphere-sphere and sphere-wall (contact time, overlap)",
         run: super::dem::hertz_impact,
@@ -1152,6 +1157,100 @@ fn recoil_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
     let speed = sim.metrics().max_velocity_m_s;
     out.checks.push(Check::bound("recoil-flat", "largest speed (the surface stays at rest)", "m/s", 0.0, speed, speed, 1e-6));
     out.notes.push(format!("0.54 p0 exp(L_v M (T − T_LV)/(R T T_LV)) = {expected:.1} Pa; {} steps", sim.state.step));
+    Ok(out)
+}
+
+/// de Vahl Davis (1983) benchmark solution: mean Nusselt number of the differentially heated
+/// square cavity at Pr = 0.71 for Ra = 1e3, 1e4, 1e5.
+const DE_VAHL_DAVIS: [(f64, f64); 3] = [(1e3, 1.118), (1e4, 2.243), (1e5, 4.519)];
+
+/// The differentially heated square cavity (L = 10 mm, 2D, `cells` across): walls at 305 and
+/// 295 K on x, adiabatic no-slip top and bottom; a liquid of ρ = 1000 kg/m³ (at 300 K),
+/// C = 1000 J/(kg K), k = 1 W/(m K), μ = 7.1e-4 Pa s (α = 1e-6 m²/s, Pr = 0.71) whose density
+/// falls linearly with T so that Ra = gβΔT L³/(να) is `rayleigh`; run for 100 s = L²/α.
+pub fn natural_convection_case(rayleigh: f64, cells: usize) -> String {
+    let (l, nu, alpha, g, dt_wall) = (0.01f64, 7.1e-7, 1e-6, 9.81, 10.0);
+    let beta = rayleigh * nu * alpha / (g * dt_wall * l.powi(3));
+    let h = l / cells as f64;
+    let rho = |t: f64| 1000.0 * (1.0 - beta * (t - 300.0));
+    format!(
+        r#"title = "natural convection in a square cavity, Ra = {rayleigh:e}, {cells}^2"
+[domain]
+size = [{l:e}, {h:e}, {l:e}]
+cell = {h:e}
+substrate_top = {l:e}
+[boundaries]
+ambient_temperature = 300.0
+[boundaries.temperature]
+x_min = 305.0
+x_max = 295.0
+[time]
+end = 100.0
+max_dt = 0.05
+output_every = 25.0
+max_courant = 0.5
+[materials.metal]
+density = [[250.0, {r250:e}], [350.0, {r350:e}]]
+heat_capacity = 1000.0
+conductivity = 1.0
+solidus = 200.0
+liquidus = 250.0
+latent_heat_fusion = 0.0
+viscosity = 7.1e-4
+solid_viscosity = 7.1e-4
+surface_tension = 0.0
+[materials.gas]
+density = 1.0
+viscosity = 1e-5
+heat_capacity = 1000.0
+conductivity = 0.03
+[physics]
+flow = true
+melting = false
+convection = false
+radiation = false
+gravity = [0.0, 0.0, -9.81]
+[output]
+fields = false
+plots = false
+"#,
+        r250 = rho(250.0),
+        r350 = rho(350.0)
+    )
+}
+
+/// Mean Nusselt number of the hot and cold walls, from the wall heat flux k ΔT_wall/(h/2).
+fn cavity_nusselt(sim: &Simulation) -> f64 {
+    let g = &sim.setup.grid;
+    let n = g.n;
+    let (mut hot, mut cold) = (0.0, 0.0);
+    for k in 0..n[2] {
+        hot += (305.0 - sim.state.temperature[g.idx(0, 0, k)]) / (0.5 * g.cell);
+        cold += (sim.state.temperature[g.idx(n[0] - 1, 0, k)] - 295.0) / (0.5 * g.cell);
+    }
+    let length = n[0] as f64 * g.cell;
+    0.5 * (hot + cold) / n[2] as f64 * length / 10.0
+}
+
+fn natural_convection(size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    let cells = match size {
+        Size::Ci => 32,
+        Size::Full => 64,
+    };
+    for &(ra, reference) in &DE_VAHL_DAVIS[..2] {
+        let (sim, _) = simulate("natural-convection", &natural_convection_case(ra, cells))?;
+        let nu = cavity_nusselt(&sim);
+        out.checks.push(Check::relative(
+            "natural-convection",
+            &format!("mean Nusselt number, Ra = {ra:.0e}, {cells}²"),
+            "1",
+            reference,
+            nu,
+            0.05,
+        ));
+        out.notes.push(format!("Ra = {ra:.0e}: Nu = {nu:.4} (de Vahl Davis {reference}), {} steps", sim.state.step));
+    }
     Ok(out)
 }
 
