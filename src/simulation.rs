@@ -296,6 +296,12 @@ impl Simulation {
             convection_coefficient: setup.metal.convection_coefficient,
             emissivity: setup.metal.emissivity,
             reference_temperature: c.boundaries.ambient_temperature,
+            evaporative_cooling: c.physics.evaporative_cooling.then_some((
+                c.boundaries.ambient_pressure,
+                setup.metal.latent_heat_vaporization,
+                setup.metal.molar_mass,
+                setup.metal.boiling,
+            )),
             face_temperature: c.boundaries.temperature.as_array(),
         };
         let mut thermal = ThermalSolver::new(&setup.grid, params);

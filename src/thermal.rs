@@ -33,7 +33,7 @@
 use crate::comm::Communicator;
 use crate::grid::{Face, Grid, SharedMut, SharedMut32};
 use crate::linalg::{Multigrid, MultigridParams, Pcg, SolveStats, Stencil7, Tolerance};
-use crate::materials::{mixture_temperature, ThermalTable, STEFAN_BOLTZMANN};
+use crate::materials::{mixture_temperature, ThermalTable, GAS_CONSTANT, STEFAN_BOLTZMANN};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -63,6 +63,9 @@ pub struct ThermalParams {
     pub emissivity: f64,
     /// Reference temperature T_ref of the losses, K.
     pub reference_temperature: f64,
+    /// Evaporative cooling on (Eq. 24, seventh term): `Some((p0 in Pa, L_v in J/kg, M in
+    /// kg/mol, T_LV in K))` of the metal.
+    pub evaporative_cooling: Option<(f64, f64, f64, f64)>,
     /// Fixed temperature of each face (x_min … z_max), K; `None` is adiabatic (or periodic).
     pub face_temperature: [Option<f64>; 6],
 }
@@ -222,6 +225,17 @@ pub struct ThermalTimes {
 
 /// Harmonic-mean face conductance of two cells, W/K.
 #[inline]
+/// Evaporative heat flux of Eq. 24's seventh term at the surface temperature `t` (K):
+/// 0.82 p0 L_v M/√(2πMRT) exp(L_v M (T − T_LV)/(R T T_LV)), W/m² (p0 in Pa, L_v in J/kg, M in
+/// kg/mol, T_LV in K).
+pub fn evaporative_flux(t: f64, p0: f64, lv: f64, m: f64, t_lv: f64) -> f64 {
+    if t <= 0.0 {
+        return 0.0;
+    }
+    let exponent = (lv * m * (t - t_lv) / (GAS_CONSTANT * t * t_lv)).min(700.0);
+    0.82 * p0 * lv * m / (2.0 * std::f64::consts::PI * m * GAS_CONSTANT * t).sqrt() * exponent.exp()
+}
+
 fn harmonic_one(ka: f64, kb: f64, h: f64) -> f32 {
     let s = ka + kb;
     if s > 0.0 {
@@ -919,7 +933,7 @@ impl ThermalSolver {
             .collect();
         // Surface losses (Eq. 24): h_c (T − T_ref) and ε σ_sb (T⁴ − T_ref⁴), times
         // |∇α′_1| 2Cρ_T/(C_iρ_i)_sum, linearised about T^m.
-        if p.convection || p.radiation {
+        if p.convection || p.radiation || p.evaporative_cooling.is_some() {
             let (diag, rhs) = (SharedMut32(self.op.diag.as_mut_ptr()), SharedMut(self.rhs.as_mut_ptr()));
             self.surface.par_iter_mut().for_each(|sc| {
                 let c = sc.cell;
@@ -936,6 +950,12 @@ impl ThermalSolver {
                     base += p.emissivity * STEFAN_BOLTZMANN * (tc.powi(4) - tr.powi(4)) * w;
                     dloss += 4.0 * p.emissivity * STEFAN_BOLTZMANN * tc.powi(3) * w;
                 }
+                if let Some((p0, lv, m, t_lv)) = p.evaporative_cooling {
+                    // Eq. 24, seventh term: 0.82 p0 L_v M/√(2πMRT) exp(L_v M (T − T_LV)/(R T T_LV))
+                    let q = evaporative_flux(tc, p0, lv, m, t_lv);
+                    base += q * w;
+                    dloss += q * (lv * m / (GAS_CONSTANT * tc * tc) - 0.5 / tc) * w;
+                }
                 sc.base = base;
                 sc.slope = dloss;
                 // SAFETY: every surface cell appears once in the list.
@@ -947,7 +967,11 @@ impl ThermalSolver {
                 }
             });
         }
-        let mut changed: Vec<usize> = if p.convection || p.radiation { self.surface.iter().map(|s| s.cell).collect() } else { Vec::new() };
+        let mut changed: Vec<usize> = if p.convection || p.radiation || p.evaporative_cooling.is_some() {
+            self.surface.iter().map(|s| s.cell).collect()
+        } else {
+            Vec::new()
+        };
         // Fixed-temperature faces: conductance to the face, folded into diagonal and rhs.
         for f in &self.fixed {
             let c = f.cell;
@@ -979,7 +1003,7 @@ impl ThermalSolver {
         let bin_of = |t: f64| phases.metal_table.locate(t).0;
         // Surface losses at T* as linearised (before T^m is overwritten).
         let mut r = IterateReport::default();
-        if self.params.convection || self.params.radiation {
+        if self.params.convection || self.params.radiation || self.params.evaporative_cooling.is_some() {
             for sc in &self.surface {
                 let change = self.t_star[sc.cell] - temperature[sc.cell];
                 r.surface_change = r.surface_change.max(change.abs());

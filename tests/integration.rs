@@ -103,6 +103,11 @@ fn bad_input_is_refused_with_exit_2_naming_key_line_value_and_range() {
         ("absorptivity above 1", &SMALL.replace("spot_diameter = 80e-6", "spot_diameter = 80e-6\nabsorption = 1.5"), &["laser.absorption", "1.5"]),
         ("evaporation not built", &(SMALL.to_string() + "[physics]\nevaporation = true\n"), &["physics.evaporation", "not part of this build"]),
         (
+            "boiling below the liquidus",
+            &(SMALL.to_string() + "[materials.metal]\nbase = \"Ti6Al4V\"\nboiling = 1800.0\n"),
+            &["materials.metal.boiling", "1800", "liquidus"],
+        ),
+        (
             "Darcy K_c not positive",
             &(SMALL.to_string() + "[materials.metal]\nbase = \"Ti6Al4V\"\npermeability_coefficient = 0.0\n"),
             &["materials.metal.permeability_coefficient", "kg/(m^3 s)", "> 0"],
@@ -356,6 +361,13 @@ fn verification_recoil_flat() {
 #[test]
 fn verification_natural_convection() {
     assert_case_passes("natural-convection");
+}
+
+/// Evaporative cooling (Eq. 24, seventh term): a flat surface at 3300 K loses heat at the
+/// formula's rate within 1 %, and the budget accounts for it.
+#[test]
+fn verification_evaporative_cooling() {
+    assert_case_passes("evaporative-cooling");
 }
 
 /// A capillary wave at λ/h = 32 against Prosperetti's exact amplitude: largest deviation

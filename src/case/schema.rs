@@ -516,6 +516,10 @@ pub struct Physics {
     /// Buoyancy of the metal through ρ(T) (Boussinesq), with flow and thermal.
     #[serde(default = "yes")]
     pub buoyancy: bool,
+    /// Evaporative cooling of the metal surface (Eq. 24, seventh term), without the mass
+    /// loss of Eq. 19.
+    #[serde(default)]
+    pub evaporative_cooling: bool,
     /// Gravity, m/s² (used by the flow solver).
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 3],
@@ -537,6 +541,7 @@ impl Default for Physics {
             marangoni: true,
             recoil: true,
             buoyancy: true,
+            evaporative_cooling: false,
             gravity: default_gravity(),
         }
     }

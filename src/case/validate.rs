@@ -352,6 +352,26 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
     let metal = resolve_material(&mut cx, "metal", &case.materials.metal, &needs);
     let gas = resolve_material(&mut cx, "gas", &case.materials.gas, &gas_needs("gas"));
     let vapor = resolve_material(&mut cx, "vapor", &case.materials.vapor, &gas_needs("vapor"));
+    if let Some(m) = &metal {
+        if m.boiling > 0.0 && m.boiling <= m.liquidus && ph.thermal {
+            cx.fail(
+                &["materials", "metal", "boiling"],
+                m.boiling,
+                format!("must be above the liquidus ({} K): the metal boils before it melts", m.liquidus),
+            );
+        }
+        if ph.evaporative_cooling && ph.thermal {
+            for (key, value, unit) in [
+                ("boiling", m.boiling, "K"),
+                ("latent_heat_vaporization", m.latent_heat_vaporization, "J/kg"),
+                ("molar_mass", m.molar_mass, "kg/mol"),
+            ] {
+                if value <= 0.0 {
+                    cx.fail(&["materials", "metal", key], value, format!("must be > 0 {unit} for physics.evaporative_cooling"));
+                }
+            }
+        }
+    }
 
     let mut laser_setup = None;
     if let Some(l) = case.laser.as_mut() {

@@ -79,6 +79,11 @@ pub const CASES: &[CaseDef] = &[
         run: natural_convection,
     },
     CaseDef {
+        name: "evaporative-cooling",
+        about: "evaporative cooling of a flat Ti-6Al-4V surface at 3300 K (Eq. 24, seventh term): loss rate against the formula",
+        run: evaporative_cooling,
+    },
+    CaseDef {
         name: "hertz-impact",
         about: "DEM: undamped Hertz impacts, sphere-sphere and sphere-wall (contact time, overlap)",
         run: super::dem::hertz_impact,
@@ -1251,6 +1256,50 @@ fn natural_convection(size: Size, _plots: Option<&Path>) -> Result<Outcome, Stri
         ));
         out.notes.push(format!("Ra = {ra:.0e}: Nu = {nu:.4} (de Vahl Davis {reference}), {} steps", sim.state.step));
     }
+    Ok(out)
+}
+
+/// A 2D Ti-6Al-4V plate (200 × 200 µm, 5 µm cells, metal below 100 µm) under argon, all at
+/// 3300 K, with evaporative cooling the only loss, for ten steps of 1 ns.
+pub fn evaporative_cooling_case() -> String {
+    r#"title = "evaporative cooling of a flat surface"
+[domain]
+size = [2e-4, 5e-6, 2e-4]
+cell = 5e-6
+substrate_top = 1e-4
+[boundaries]
+ambient_temperature = 3300.0
+[time]
+end = 1e-8
+max_dt = 1e-9
+output_every = 1e-8
+[physics]
+convection = false
+radiation = false
+evaporative_cooling = true
+[output]
+fields = false
+plots = false
+"#
+    .to_string()
+}
+
+fn evaporative_cooling(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    let (sim, rows) = simulate("evaporative-cooling", &evaporative_cooling_case())?;
+    let m = &sim.setup.metal;
+    let p0 = sim.setup.case.boundaries.ambient_pressure;
+    let (lv, molar, t_lv, t, r) = (m.latent_heat_vaporization, m.molar_mass, m.boiling, 3300.0, 8.314_462_618);
+    // Eq. 24, seventh term, per unit surface
+    let flux =
+        0.82 * p0 * lv * molar / (2.0 * std::f64::consts::PI * molar * r * t).sqrt() * (lv * molar * (t - t_lv) / (r * t * t_lv)).exp();
+    let g = &sim.setup.grid;
+    let area = g.n[0] as f64 * g.n[1] as f64 * g.cell * g.cell;
+    let rate = sim.state.budget.surface_loss / sim.state.time;
+    out.checks.push(Check::relative("evaporative-cooling", "loss rate of the flat surface at 3300 K", "W", flux * area, rate, 0.01));
+    let energy = rows.last().map_or(f64::NAN, |m| m.energy_error);
+    out.checks.push(Check::bound("evaporative-cooling", "energy balance (loss accounted)", "1", 0.0, energy, energy.abs(), 1e-6));
+    out.notes.push(format!("q = {flux:.4e} W/m², {} steps", sim.state.step));
     Ok(out)
 }
 
