@@ -444,44 +444,47 @@ impl ThermalSolver {
                 1 => before.1[c],
                 _ => 1.0 - before.0[c] - before.1[c],
             };
-            let (mut out, mut inflow, mut e_in) = (0.0, 0.0, 0.0);
+            // volumes out and in (low face: positive enters from below; high face: positive
+            // leaves)
+            let (mut out, mut inflow) = (0.0, 0.0);
             for a in 0..3 {
-                // low face: positive enters from below; high face: positive leaves
-                let lo = phase_volume(p, a, c);
-                let hi = phase_volume(p, a, c + s[a]);
-                if lo < 0.0 {
-                    out -= lo;
-                } else if lo > 0.0 {
+                let (lo, hi) = (phase_volume(p, a, c), phase_volume(p, a, c + s[a]));
+                out += (-lo).max(0.0) + hi.max(0.0);
+                inflow += lo.max(0.0) + (-hi).max(0.0);
+            }
+            if out == 0.0 {
+                return (0.0, false); // nothing of phase p leaves c: the value is never read
+            }
+            let own = tables[p].energy(t_ro[c]);
+            let content = held.max(0.0) * vol;
+            if out <= content || inflow == 0.0 {
+                return (own, false);
+            }
+            // flow-through: the mean enthalpy of what came in
+            let mut e_in = 0.0;
+            for a in 0..3 {
+                let (lo, hi) = (phase_volume(p, a, c), phase_volume(p, a, c + s[a]));
+                if lo > 0.0 {
                     let e = if boundary(a, ijk[a]) {
                         tables[p].energy(inflow_temperature)
                     } else {
                         let up = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
                         upstream(up, t_ro[up])
                     };
-                    inflow += lo;
                     e_in += lo * e;
                 }
-                if hi > 0.0 {
-                    out += hi;
-                } else if hi < 0.0 {
+                if hi < 0.0 {
                     let e = if boundary(a, ijk[a] + 1) {
                         tables[p].energy(inflow_temperature)
                     } else {
                         let up = if ijk[a] + 1 == n[a] { c - (n[a] - 1) * s[a] } else { c + s[a] };
                         upstream(up, t_ro[up])
                     };
-                    inflow -= hi;
                     e_in -= hi * e;
                 }
             }
-            let own = tables[p].energy(t_ro[c]);
-            let content = held.max(0.0) * vol;
-            if out > content && inflow > 0.0 {
-                let through = (out - content).min(inflow);
-                ((content * own + through * (e_in / inflow) + (out - content - through) * own) / out, true)
-            } else {
-                (own, false)
-            }
+            let through = (out - content).min(inflow);
+            ((content * own + through * (e_in / inflow) + (out - content - through) * own) / out, true)
         };
         {
             let ptrs = [SharedMut(leaving[0].as_mut_ptr()), SharedMut(leaving[1].as_mut_ptr()), SharedMut(leaving[2].as_mut_ptr())];
