@@ -236,6 +236,15 @@ pub fn evaporative_flux(t: f64, p0: f64, lv: f64, m: f64, t_lv: f64) -> f64 {
     0.82 * p0 * lv * m / (2.0 * std::f64::consts::PI * m * GAS_CONSTANT * t).sqrt() * exponent.exp()
 }
 
+/// [`evaporative_flux`] and its derivative in T, (W/m², W/(m² K)).
+pub fn evaporative_flux_and_slope(t: f64, p0: f64, lv: f64, m: f64, t_lv: f64) -> (f64, f64) {
+    let q = evaporative_flux(t, p0, lv, m, t_lv);
+    if t <= 0.0 {
+        return (0.0, 0.0);
+    }
+    (q, q * (lv * m / (GAS_CONSTANT * t * t) - 0.5 / t))
+}
+
 fn harmonic_one(ka: f64, kb: f64, h: f64) -> f32 {
     let s = ka + kb;
     if s > 0.0 {
@@ -955,9 +964,9 @@ impl ThermalSolver {
                 }
                 if let Some((p0, lv, m, t_lv)) = p.evaporative_cooling {
                     // Eq. 24, seventh term: 0.82 p0 L_v M/√(2πMRT) exp(L_v M (T − T_LV)/(R T T_LV))
-                    let q = evaporative_flux(tc, p0, lv, m, t_lv);
+                    let (q, dq_dt) = evaporative_flux_and_slope(tc, p0, lv, m, t_lv);
                     base += q * w;
-                    dloss += q * (lv * m / (GAS_CONSTANT * tc * tc) - 0.5 / tc) * w;
+                    dloss += dq_dt * w;
                 }
                 sc.base = base;
                 sc.slope = dloss;
@@ -1071,4 +1080,25 @@ struct IterateReport {
     surface_change: f64,
     /// Surface losses at T* as linearised, W.
     surface_loss: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The evaporative flux of Eq. 24 at the boiling point, and the slope the linearised
+    /// loss uses against a central difference.
+    #[test]
+    fn evaporative_flux_value_and_slope() {
+        let (p0, lv, m, t_lv) = (101_000.0, 9.83e6, 0.0446, 3315.0);
+        let at_boiling = 0.82 * p0 * lv * m / (2.0 * std::f64::consts::PI * m * GAS_CONSTANT * t_lv).sqrt();
+        assert!((evaporative_flux(t_lv, p0, lv, m, t_lv) / at_boiling - 1.0).abs() < 1e-14);
+        for t in [2000.0, 3000.0, 3500.0] {
+            let (_, slope) = evaporative_flux_and_slope(t, p0, lv, m, t_lv);
+            let d = 1e-3;
+            let numeric = (evaporative_flux(t + d, p0, lv, m, t_lv) - evaporative_flux(t - d, p0, lv, m, t_lv)) / (2.0 * d);
+            assert!((slope / numeric - 1.0).abs() < 1e-6, "T {t}: {slope} vs {numeric}");
+        }
+        assert_eq!(evaporative_flux(0.0, p0, lv, m, t_lv), 0.0);
+    }
 }

@@ -295,6 +295,30 @@ mod tests {
         assert!(s(1700.0) < 0.01 * 1.5);
     }
 
+    /// Recoil: 0.54 p0 at the boiling point, rising by Clausius–Clapeyron above it
+    /// (Anisimov's factor: e-fold per R T T_LV/(L_v M) kelvin near T_LV), nothing without
+    /// a boiling point. Darcy: K_c/C_k in the solid, zero in the liquid and the gas.
+    #[test]
+    fn recoil_and_darcy_limits() {
+        let m = crate::materials::ti6al4v();
+        let p0 = 101_000.0;
+        assert!((m.recoil_pressure(m.boiling, p0) / (0.54 * p0) - 1.0).abs() < 1e-14);
+        let t = m.boiling + 100.0;
+        let expected = 0.54 * p0 * (m.latent_heat_vaporization * m.molar_mass * 100.0 / (GAS_CONSTANT * t * m.boiling)).exp();
+        assert!((m.recoil_pressure(t, p0) / expected - 1.0).abs() < 1e-14);
+        assert!(m.recoil_pressure(300.0, p0) < 1e-25 * p0);
+        let mut water = m.clone();
+        water.boiling = 0.0;
+        assert_eq!(water.recoil_pressure(4000.0, p0), 0.0);
+        assert!((m.darcy_coefficient(1.0, 300.0) / (m.permeability_coefficient / m.darcy_constant) - 1.0).abs() < 1e-12);
+        assert_eq!(m.darcy_coefficient(1.0, m.liquidus + 50.0), 0.0);
+        assert_eq!(m.darcy_coefficient(0.0, 300.0), 0.0);
+        // half molten at the mid-point: K_c (1/2)²/((1/2)³ + C_k)
+        let mid = 0.5 * (m.solidus + m.liquidus);
+        let want = m.permeability_coefficient * 0.25 / (0.125 + m.darcy_constant);
+        assert!((m.darcy_coefficient(1.0, mid) / want - 1.0).abs() < 1e-12);
+    }
+
     #[test]
     fn mushy_viscosity_blends_between_solid_and_liquid() {
         let m = ti6al4v();
