@@ -275,6 +275,30 @@ impl Grid {
         }
     }
 
+    /// Memory indices of the cells at index 0 along axis `a` (every i, j, k with that index
+    /// 0): in the face layout of axis `a` they are the low boundary faces, and index
+    /// + n[a] · stride[a] is the high boundary face opposite.
+    pub fn low_layer(&self, a: usize) -> impl Iterator<Item = usize> + '_ {
+        let (b1, b2) = [(1, 2), (0, 2), (0, 1)][a];
+        (0..self.n[b2]).flat_map(move |q2| {
+            (0..self.n[b1]).map(move |q1| {
+                let mut ijk = [0; 3];
+                ijk[b1] = q1;
+                ijk[b2] = q2;
+                self.idx(ijk[0], ijk[1], ijk[2])
+            })
+        })
+    }
+
+    /// Copies the low boundary face values along `a` (face layout) to their periodic twins
+    /// on the high side.
+    pub fn copy_periodic_faces<T: Copy>(&self, faces: &mut [T], a: usize) {
+        let high = self.n[a] * self.stride()[a];
+        for c in self.low_layer(a) {
+            faces[c + high] = faces[c];
+        }
+    }
+
     /// Fills the halo layers of the non-periodic faces by copying the nearest interior
     /// cell (zero normal gradient), after the periodic ones.
     pub fn fill_zero_gradient_halos(&self, f: &mut [f64]) {

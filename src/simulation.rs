@@ -182,6 +182,13 @@ pub struct Tables {
     pub vapor: ThermalTable,
 }
 
+impl Tables {
+    /// The phases of the energy equation: these tables with the cells' fractions.
+    pub fn phases<'a>(&'a self, metal: &'a [f64], gas: &'a [f64], vapor: &'a [f64]) -> Phases<'a> {
+        Phases { metal, gas, vapor, metal_table: &self.metal, gas_table: &self.gas, vapor_table: &self.vapor }
+    }
+}
+
 /// Wall time spent in each stage of the step.
 #[derive(Clone, Debug, Default)]
 pub struct StageTimers {
@@ -308,14 +315,7 @@ impl Simulation {
         let mut state = State::initial(&setup);
         thermal.update_interface(&state.metal);
         if c.physics.thermal {
-            let phases = Phases {
-                metal: &state.metal,
-                gas: &state.gas,
-                vapor: &state.vapor,
-                metal_table: &tables.metal,
-                gas_table: &tables.gas,
-                vapor_table: &tables.vapor,
-            };
+            let phases = tables.phases(&state.metal, &state.gas, &state.vapor);
             thermal.enthalpy_from_temperature(&phases, &state.temperature, &mut state.enthalpy);
         }
         state.budget.initial = state.total_enthalpy(&setup.grid);
@@ -411,14 +411,7 @@ impl Simulation {
         let g = &self.setup.grid;
         let s = &mut self.state;
         g.fill_zero_gradient_halos(&mut s.temperature);
-        let phases = Phases {
-            metal: &s.metal,
-            gas: &s.gas,
-            vapor: &s.vapor,
-            metal_table: &self.tables.metal,
-            gas_table: &self.tables.gas,
-            vapor_table: &self.tables.vapor,
-        };
+        let phases = self.tables.phases(&s.metal, &s.gas, &s.vapor);
         self.thermal.enthalpy_from_temperature(&phases, &s.temperature, &mut s.enthalpy);
         s.budget.initial = s.total_enthalpy(g);
     }

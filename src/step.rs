@@ -23,7 +23,6 @@ use crate::diagnostics::record_melt_history;
 use crate::laser::raytrace::trace;
 use crate::laser::{deposit_surface, LaserPower, SurfaceAbsorption};
 use crate::simulation::{Simulation, StepReport};
-use crate::thermal::Phases;
 use std::time::Instant;
 
 impl Simulation {
@@ -59,14 +58,7 @@ impl Simulation {
             crate::thermal::ThermalReport { converged: true, ..Default::default() }
         } else {
             let s = &mut self.state;
-            let phases = Phases {
-                metal: &s.metal,
-                gas: &s.gas,
-                vapor: &s.vapor,
-                metal_table: &self.tables.metal,
-                gas_table: &self.tables.gas,
-                vapor_table: &self.tables.vapor,
-            };
+            let phases = self.tables.phases(&s.metal, &s.gas, &s.vapor);
             self.thermal.step(self.comm.as_ref(), &phases, &s.laser_heat, dt, &self.e_before, &mut s.temperature, &mut s.enthalpy)
         };
         self.timers.add("energy", clock);
@@ -193,14 +185,7 @@ impl Simulation {
         let clock = Instant::now();
         let s = &mut self.state;
         let faces = self.vof.face_volumes.as_ref().expect("face volumes are tracked when the energy equation runs with moving phases");
-        let phases = Phases {
-            metal: &s.metal,
-            gas: &s.gas,
-            vapor: &s.vapor,
-            metal_table: &self.tables.metal,
-            gas_table: &self.tables.gas,
-            vapor_table: &self.tables.vapor,
-        };
+        let phases = self.tables.phases(&s.metal, &s.gas, &s.vapor);
         let t_in = self.setup.case.boundaries.ambient_temperature;
         let start = self.moving_before.as_ref().expect("the fields of the step start are kept when the phases move");
         let out = self.thermal.advect(&phases, &s.flux, faces, (&start.metal, &start.vapor), dt, t_in, &mut s.temperature, &mut s.enthalpy);

@@ -581,15 +581,7 @@ impl ThermalSolver {
                 }
             });
             if periodic {
-                for q2 in 0..n[b2] {
-                    for q1 in 0..n[b1] {
-                        let mut ijk = [0; 3];
-                        ijk[b1] = q1;
-                        ijk[b2] = q2;
-                        let c = g.idx(ijk[0], ijk[1], ijk[2]);
-                        energy_flux[a][c + n[a] * s[a]] = energy_flux[a][c];
-                    }
-                }
+                g.copy_periodic_faces(&mut energy_flux[a], a);
             }
         }
         // energy out through the non-periodic boundary faces (only open ones carry flux)

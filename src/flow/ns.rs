@@ -238,7 +238,7 @@ impl FlowSolver {
                 }
             }
             if g.periodic[a] {
-                copy_periodic_faces(g, &mut self.force[a], a);
+                g.copy_periodic_faces(&mut self.force[a], a);
             }
         }
     }
@@ -376,7 +376,7 @@ impl FlowSolver {
                 }
             }
             if self.grid.periodic[a] {
-                copy_periodic_faces(&self.grid, &mut self.force[a], a);
+                self.grid.copy_periodic_faces(&mut self.force[a], a);
             }
         }
     }
@@ -606,8 +606,7 @@ impl FlowSolver {
         // periodic high faces mirror the low ones
         for b in 0..3 {
             if cg.periodic[b] && cg.n[b] > 1 {
-                copy_periodic_faces(
-                    &cg,
+                cg.copy_periodic_faces(
                     match b {
                         0 => &mut op.cx,
                         1 => &mut op.cy,
@@ -647,7 +646,7 @@ impl FlowSolver {
             }
         }
         if g.periodic[a] {
-            copy_periodic_faces(g, &mut velocity[a], a);
+            g.copy_periodic_faces(&mut velocity[a], a);
         } else {
             // Boundary faces normal to a: zero on closed faces; on open faces the old
             // velocity plus gravity, with Δt/ρ of the inner cell as the pressure's boundary
@@ -750,7 +749,7 @@ impl FlowSolver {
                     1 => &mut op.cy,
                     _ => &mut op.cz,
                 };
-                copy_periodic_faces(g, arr, a);
+                g.copy_periodic_faces(arr, a);
             }
         }
     }
@@ -840,26 +839,19 @@ impl FlowSolver {
             }
             // open faces: p = 0 at the face, half a cell from the inner centre
             if !g.periodic[a] && (self.open[2 * a] || self.open[2 * a + 1]) {
-                let (b1, b2) = [(1, 2), (0, 2), (0, 1)][a];
-                for q2 in 0..n[b2] {
-                    for q1 in 0..n[b1] {
-                        let mut ijk = [0; 3];
-                        ijk[b1] = q1;
-                        ijk[b2] = q2;
-                        let lo = g.idx(ijk[0], ijk[1], ijk[2]);
-                        let hi_face = lo + n[a] * s[a];
-                        let hi_cell = hi_face - s[a];
-                        if self.open[2 * a] {
-                            velocity[a][lo] -= 2.0 * self.open_dt_over_rho(lo) / h * phi[lo];
-                        }
-                        if self.open[2 * a + 1] {
-                            velocity[a][hi_face] += 2.0 * self.open_dt_over_rho(hi_cell) / h * phi[hi_cell];
-                        }
+                for lo in g.low_layer(a) {
+                    let hi_face = lo + n[a] * s[a];
+                    let hi_cell = hi_face - s[a];
+                    if self.open[2 * a] {
+                        velocity[a][lo] -= 2.0 * self.open_dt_over_rho(lo) / h * phi[lo];
+                    }
+                    if self.open[2 * a + 1] {
+                        velocity[a][hi_face] += 2.0 * self.open_dt_over_rho(hi_cell) / h * phi[hi_cell];
                     }
                 }
             }
             if g.periodic[a] {
-                copy_periodic_faces(&g, &mut velocity[a], a);
+                g.copy_periodic_faces(&mut velocity[a], a);
             }
         }
         // φ is the pressure (the predictor does not carry ∇pⁿ: a pressure-free projection)
@@ -903,22 +895,6 @@ fn marangoni_face(metal: &[f64], sigma: &[f64], c: usize, l: usize, a: usize, s:
     let alpha_f = 0.5 * (metal[c] + metal[l]);
     let weight = 2.0 * (rg + alpha_f * (rm - rg)) / (rm + rg);
     tangential * mag * weight
-}
-
-/// Copies the low periodic face values (index 0 along `a`) to their twins at index n.
-fn copy_periodic_faces(g: &Grid, arr: &mut [impl Copy], a: usize) {
-    let n = g.n;
-    let s = g.stride();
-    for k in 0..n[2] {
-        for j in 0..n[1] {
-            for i in 0..n[0] {
-                if [i, j, k][a] == 0 {
-                    let c = g.idx(i, j, k);
-                    arr[c + n[a] * s[a]] = arr[c];
-                }
-            }
-        }
-    }
 }
 
 fn face_max(g: &Grid, v: &[f64], k: usize) -> f64 {

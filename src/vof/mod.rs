@@ -149,23 +149,10 @@ impl Vof {
 /// `dv` of a step (m³, positive along +axis). Closed faces carry no flux, so this is what
 /// the open (outflow) faces let out.
 pub fn boundary_outflow(grid: &Grid, dv: &[Vec<f64>; 3]) -> f64 {
-    let n = grid.n;
-    let s = grid.stride();
     let mut out = 0.0;
-    for a in 0..3 {
-        if grid.periodic[a] {
-            continue;
-        }
-        let (b1, b2) = [(1, 2), (0, 2), (0, 1)][a];
-        for q2 in 0..n[b2] {
-            for q1 in 0..n[b1] {
-                let mut ijk = [0; 3];
-                ijk[b1] = q1;
-                ijk[b2] = q2;
-                let low = grid.idx(ijk[0], ijk[1], ijk[2]);
-                out += dv[a][low + n[a] * s[a]] - dv[a][low];
-            }
-        }
+    for a in (0..3).filter(|&a| !grid.periodic[a]) {
+        let high = grid.n[a] * grid.stride()[a];
+        out += grid.low_layer(a).map(|low| dv[a][low + high] - dv[a][low]).sum::<f64>();
     }
     out
 }
