@@ -139,6 +139,13 @@ impl Grid {
         ((i + g) + (j + g) * self.stride[1] as isize + (k + g) * self.stride[2] as isize) as usize
     }
 
+    /// Interior position (i, j, k) of the memory index `c` of an interior cell.
+    #[inline]
+    pub fn position(&self, c: usize) -> [usize; 3] {
+        let (s, g) = (self.stride, self.halo);
+        [c % s[1] - g, (c % s[2]) / s[1] - g, c / s[2] - g]
+    }
+
     /// Cell volume, m³.
     #[inline]
     pub fn cell_volume(&self) -> f64 {

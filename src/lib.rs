@@ -19,6 +19,7 @@ pub mod case;
 pub mod comm;
 pub mod dem;
 pub mod diagnostics;
+pub mod evaporation;
 pub mod flow;
 pub mod grid;
 pub mod initial;

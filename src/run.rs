@@ -383,6 +383,13 @@ fn write_fields(sim: &Simulation, path: &Path, width: Width) -> std::io::Result<
         arrays.push(CellArray::Scalar("pressure", &s.pressure));
         arrays.push(CellArray::Scalar("curvature", &f.curvature));
     }
+    // evaporation: the regions of Fig. 2B (5 vaporised metal, 4 inner boundary, 3 generated
+    // vapour, 0 elsewhere) and the metal's mass loss rate, kg/(m³ s)
+    let region: Vec<f64> = sim.evaporation.as_ref().map_or(Vec::new(), |e| e.region.iter().map(|&r| r as f64).collect());
+    if let Some(e) = &sim.evaporation {
+        arrays.push(CellArray::Scalar("evaporation_region", &region));
+        arrays.push(CellArray::Scalar("evaporation_rate", &e.metal_loss));
+    }
     vtk::write_vti(path, g, &arrays, width)
 }
 

@@ -39,6 +39,7 @@ pub struct MovingFields {
     pub pressure: Vec<f64>,
     pub flux: [Vec<f64>; 3],
     pub outflow_volume: [f64; 2],
+    pub evaporated: [f64; 2],
 }
 
 impl MovingFields {
@@ -51,6 +52,7 @@ impl MovingFields {
             pressure: s.pressure.clone(),
             flux: s.flux.clone(),
             outflow_volume: s.outflow_volume,
+            evaporated: [s.evaporated_volume, s.vapor_formed_volume],
         }
     }
 
@@ -61,6 +63,7 @@ impl MovingFields {
         self.vapor.copy_from_slice(&s.vapor);
         self.pressure.copy_from_slice(&s.pressure);
         self.outflow_volume = s.outflow_volume;
+        self.evaporated = [s.evaporated_volume, s.vapor_formed_volume];
         for a in 0..3 {
             self.velocity[a].copy_from_slice(&s.velocity[a]);
             self.flux[a].copy_from_slice(&s.flux[a]);
@@ -73,6 +76,7 @@ impl MovingFields {
         s.vapor.copy_from_slice(&self.vapor);
         s.pressure.copy_from_slice(&self.pressure);
         s.outflow_volume = self.outflow_volume;
+        [s.evaporated_volume, s.vapor_formed_volume] = self.evaporated;
         for a in 0..3 {
             s.velocity[a].copy_from_slice(&self.velocity[a]);
             s.flux[a].copy_from_slice(&self.flux[a]);
@@ -267,6 +271,8 @@ pub struct Simulation {
     pub(crate) moving_before: Option<MovingFields>,
     /// The grains (DEM), when the case has `[powder]`.
     pub dem: Option<DemState>,
+    /// Evaporation (Eqs. 2–6, 19), when `physics.evaporation` is on.
+    pub evaporation: Option<crate::evaporation::Evaporation>,
 }
 
 impl Simulation {
@@ -340,10 +346,26 @@ impl Simulation {
             crate::vof::isoadvector::courant(&g, &flux, 1.0) / p.factor(0.0).abs().max(1e-300)
         });
         let volumes0 = [crate::vof::phase_volume(&g, &state.metal), crate::vof::phase_volume(&g, &state.vapor)];
+        // the flow's constant densities: at the ambient temperature, the vapour's at the
+        // boiling point when evaporation forms it
+        let t0 = c.boundaries.ambient_temperature;
+        let vapor_density_temperature = if c.physics.evaporation { setup.metal.boiling } else { t0 };
+        let densities = [setup.metal.density.at(t0), setup.gas.density.at(t0), setup.vapor.density.at(vapor_density_temperature)];
+        let evaporation = c.physics.evaporation.then(|| {
+            let params = crate::evaporation::EvaporationParams {
+                ambient_pressure: c.boundaries.ambient_pressure,
+                metal_density: densities[0],
+                vapor_density: densities[2],
+                recoil: c.physics.recoil,
+                knudsen_layer: c.physics.knudsen_layer,
+                inner_boundary_permeability: setup.metal.permeability_coefficient,
+                max_dt: c.time.max_dt,
+            };
+            crate::evaporation::Evaporation::new(&g, params)
+        });
         let flow = c.physics.flow.then(|| {
-            let t0 = c.boundaries.ambient_temperature;
             let props = crate::flow::ns::FluidProperties {
-                density: [setup.metal.density.at(t0), setup.gas.density.at(t0), setup.vapor.density.at(t0)],
+                density: densities,
                 viscosity: [setup.metal.viscosity.at(t0), setup.gas.viscosity.at(t0), setup.vapor.viscosity.at(t0)],
                 surface_tension: setup.metal.surface_tension,
             };
@@ -367,6 +389,7 @@ impl Simulation {
         }
         Simulation {
             moving_before,
+            evaporation,
             flow,
             vof,
             prescribed,
@@ -593,8 +616,12 @@ impl Simulation {
         let domain_volume = g.cells() as f64 * g.cell_volume();
         let phase_error = |now: f64, then: f64| (now - then) / if then > 0.0 { then } else { domain_volume };
         // what left through open faces still counts: the error is of the bookkeeping
-        let metal_now = self.comm.sum(crate::vof::phase_volume(g, &s.metal)) + s.outflow_volume[0];
-        let vapor_now = self.comm.sum(crate::vof::phase_volume(g, &s.vapor)) + s.outflow_volume[1];
+        // and so does what evaporated: the metal it came from, the vapour mass it formed
+        // (ρ₁/ρ₂ times the metal volume: the vapour's error is that of metal + vapour mass)
+        let (rho_metal, rho_vapor) = self.evaporation.as_ref().map_or((1.0, 1.0), |e| (e.params.metal_density, e.params.vapor_density));
+        let metal_now = self.comm.sum(crate::vof::phase_volume(g, &s.metal)) + s.outflow_volume[0] + s.evaporated_volume;
+        let vapor_now = self.comm.sum(crate::vof::phase_volume(g, &s.vapor)) + s.outflow_volume[1]
+            - s.evaporated_volume * rho_metal / rho_vapor;
         Metrics {
             time_s: s.time,
             step: s.step,
@@ -625,6 +652,7 @@ impl Simulation {
                 s.metal[c] >= 0.5 && self.setup.case.physics.thermal && m.liquid_fraction(s.temperature[c]) > 0.0
             })),
             max_vapor_speed_m_s: self.comm.max(crate::flow::max_cell_speed_where(g, &s.flux, |c| s.vapor[c] >= 0.5)),
+            evaporated_mass_kg: s.evaporated_volume * rho_metal,
         }
     }
 }

@@ -34,13 +34,16 @@ pub struct EnergyBudget {
     pub boundary_inflow: f64,
     /// Enthalpy carried out by the flow through open (outflow) faces, net, J.
     pub advected_out: f64,
+    /// Enthalpy the evaporated metal had beyond that of the vapour it formed (Eq. 4 in the
+    /// enthalpy form; the latent heat L_v is the evaporative cooling in `surface_loss`), J.
+    pub evaporation: f64,
 }
 
 impl EnergyBudget {
     /// Energy lost from the domain: surface losses, net conduction out and enthalpy carried
     /// out through open faces, J.
     pub fn lost(&self) -> f64 {
-        self.surface_loss - self.boundary_inflow + self.advected_out
+        self.surface_loss - self.boundary_inflow + self.advected_out + self.evaporation
     }
 
     /// (absorbed − stored − lost) / absorbed, with `stored` the enthalpy gained since t = 0
@@ -86,6 +89,9 @@ pub struct State {
     pub budget: EnergyBudget,
     /// Metal and vapour volume that left through open (outflow) faces since t = 0, m³.
     pub outflow_volume: [f64; 2],
+    /// Metal volume removed by evaporation and vapour volume it formed since t = 0, m³.
+    pub evaporated_volume: f64,
+    pub vapor_formed_volume: f64,
 }
 
 impl State {
@@ -135,6 +141,8 @@ impl State {
             },
             budget: EnergyBudget::default(),
             outflow_volume: [0.0; 2],
+            evaporated_volume: 0.0,
+            vapor_formed_volume: 0.0,
             temperature,
             metal,
             gas,

@@ -86,7 +86,7 @@ impl Simulation {
             let clock = Instant::now();
             p.fill(t_mid_step, &mut self.state.flux);
             let s = &mut self.state;
-            self.last_vof = self.vof.advect(&self.setup.grid, &mut s.metal, &mut s.vapor, &mut s.gas, &s.flux, dt);
+            self.last_vof = self.vof.advect(&self.setup.grid, &mut s.metal, &mut s.vapor, &mut s.gas, &s.flux, dt, None);
             s.outflow_volume[0] += self.comm.sum(self.last_vof.metal_outflow);
             s.outflow_volume[1] += self.comm.sum(self.last_vof.vapor_outflow);
             self.timers.add("advection", clock);
@@ -95,9 +95,20 @@ impl Simulation {
         if let Some(mut flow) = self.flow.take() {
             let clock = Instant::now();
             let s = &mut self.state;
-            self.last_vof = self.vof.advect(&self.setup.grid, &mut s.metal, &mut s.vapor, &mut s.gas, &s.flux, dt);
+            // with evaporation, the mass transfer whose divergence the fluxes carry (the
+            // rates of the last step's update, Eqs. 2, 18, 19)
+            let transfer = self.evaporation.as_ref().filter(|e| e.active()).map(|e| crate::vof::MassTransfer {
+                cells: e.cells(),
+                metal_loss: &e.metal_loss,
+                vapor_gain: &e.vapor_gain,
+                metal_density: e.params.metal_density,
+                vapor_density: e.params.vapor_density,
+            });
+            self.last_vof = self.vof.advect(&self.setup.grid, &mut s.metal, &mut s.vapor, &mut s.gas, &s.flux, dt, transfer.as_ref());
             s.outflow_volume[0] += self.comm.sum(self.last_vof.metal_outflow);
             s.outflow_volume[1] += self.comm.sum(self.last_vof.vapor_outflow);
+            s.evaporated_volume += self.comm.sum(self.last_vof.metal_evaporated);
+            s.vapor_formed_volume += self.comm.sum(self.last_vof.vapor_formed);
             self.timers.add("advection", clock);
             self.advect_energy(dt);
             let s = &mut self.state;
@@ -117,6 +128,15 @@ impl Simulation {
                     let drho = if buoyancy { metal[c] * (m.density.at(t) - rho_metal) } else { 0.0 };
                     [mu, m.surface_tension_at(t), m.darcy_coefficient(metal[c], t), p_r, drho]
                 });
+            }
+            // (6) Evaporation from the new temperatures and fractions: Regions V, IV, III,
+            // the mass transfer (Eqs. 2, 19), the vapour's enthalpy (Eq. 4), the recoil's
+            // reaction (Eq. 3), the inner boundary (Eqs. 5, 6) and the divergence they give.
+            if let Some(ev) = self.evaporation.as_mut() {
+                let clock = Instant::now();
+                ev.update(&self.setup.metal, &self.tables.vapor, &s.metal, &s.temperature, &s.velocity, flow.density());
+                flow.set_evaporation(ev);
+                self.timers.add("evaporation", clock);
             }
             // (8) Momentum and pressure (Eq. 20): predictor and projection.
             let clock = Instant::now();
@@ -188,8 +208,23 @@ impl Simulation {
         let phases = self.tables.phases(&s.metal, &s.gas, &s.vapor);
         let t_in = self.setup.case.boundaries.ambient_temperature;
         let start = self.moving_before.as_ref().expect("the fields of the step start are kept when the phases move");
-        let out = self.thermal.advect(&phases, &s.flux, faces, (&start.metal, &start.vapor), dt, t_in, &mut s.temperature, &mut s.enthalpy);
+        // evaporation's transfer with the enthalpy per volume of the vapour it forms
+        let transfer: Vec<(usize, f64, f64, f64)> = match &self.evaporation {
+            Some(ev) => self
+                .vof
+                .transfer
+                .iter()
+                .map(|&(c, removed, added)| {
+                    let e_vapor = if ev.vapor_gain[c] > 0.0 { ev.vapor_energy[c] * ev.params.vapor_density / ev.vapor_gain[c] } else { 0.0 };
+                    (c, removed, added, e_vapor)
+                })
+                .collect(),
+            None => Vec::new(),
+        };
+        let (out, evaporation) =
+            self.thermal.advect(&phases, &s.flux, faces, (&start.metal, &start.vapor), &transfer, dt, t_in, &mut s.temperature, &mut s.enthalpy);
         s.budget.advected_out += self.comm.sum(out);
+        s.budget.evaporation += self.comm.sum(evaporation);
         self.comm.exchange_halos(&self.setup.grid, &mut s.temperature);
         self.thermal.update_interface(&s.metal);
         self.timers.add("energy advection", clock);

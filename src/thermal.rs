@@ -407,7 +407,14 @@ impl ThermalSolver {
     /// bounding changes mass (as the mass errors report) but never the temperature.
     /// Open (outflow) faces let ambient gas in at `inflow_temperature` (K) and whatever
     /// leaves out. `phases` holds the fractions after the advection. Needs a step Courant
-    /// number of at most 1. Returns the energy out through open faces, J (local).
+    /// number of at most 1.
+    ///
+    /// Evaporation's mass transfer, `transfer` = (cell, metal fraction removed, vapour
+    /// fraction added, enthalpy per volume of the vapour formed (J/m³)): the metal leaves
+    /// with its enthalpy at the cell's temperature and the vapour brings its own (Eq. 4);
+    /// the gas they displace or let in moved with the face fluxes, whose divergence carries
+    /// the transfer. Returns the energy out through open faces and the enthalpy the
+    /// evaporated metal had beyond that of the vapour formed, J (local).
     #[allow(clippy::too_many_arguments)]
     pub fn advect(
         &mut self,
@@ -415,11 +422,12 @@ impl ThermalSolver {
         flux: &[Vec<f64>; 3],
         face_volumes: &[[Vec<f64>; 3]; 2],
         before: (&[f64], &[f64]),
+        transfer: &[(usize, f64, f64, f64)],
         dt: f64,
         inflow_temperature: f64,
         temperature: &mut [f64],
         enthalpy: &mut [f64],
-    ) -> f64 {
+    ) -> (f64, f64) {
         let g = self.grid.clone();
         let n = g.n;
         let s = g.stride();
@@ -587,6 +595,8 @@ impl ThermalSolver {
         // energy out through the non-periodic boundary faces (only open ones carry flux)
         let out_of_domain = crate::vof::boundary_outflow(&g, energy_flux);
         let vol = g.cell_volume();
+        // the temperatures the transfer cells start from (the loop below overwrites them)
+        let transfer_start: Vec<f64> = transfer.iter().map(|&(c, ..)| temperature[c]).collect();
         let (e_ptr, t_ptr) = (SharedMut(enthalpy.as_mut_ptr()), SharedMut(temperature.as_mut_ptr()));
         let ef = &*energy_flux;
         (0..n[2]).into_par_iter().for_each(|k| {
@@ -612,8 +622,22 @@ impl ThermalSolver {
                 }
             }
         });
+        // The mass transfer: the loop above read the transfer's fraction changes as
+        // bounding (metal replaced by gas, gas by vapour, all at the cell's temperature);
+        // the gas came or went through the faces instead, and the metal leaves and the
+        // vapour arrives with their own enthalpies.
+        let mut evaporation = 0.0;
+        for (&(c, removed, added, e_vapor), &t_c) in transfer.iter().zip(&transfer_start) {
+            let e_gas = phases.gas_table.energy(t_c);
+            let e_metal = phases.metal_table.energy(t_c);
+            let read_as_bounding = -removed * (e_metal - e_gas) + added * (phases.vapor_table.energy(t_c) - e_gas);
+            let actual = -removed * e_metal + added * e_vapor;
+            enthalpy[c] += actual - read_as_bounding;
+            temperature[c] = phases.temperature(c, enthalpy[c], temperature[c]);
+            evaporation += (removed * e_metal - added * e_vapor) * vol;
+        }
         g.fill_zero_gradient_halos(temperature);
-        out_of_domain
+        (out_of_domain, evaporation)
     }
 
     /// Sets the enthalpy field consistent with a temperature field.

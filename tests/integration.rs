@@ -370,6 +370,26 @@ fn verification_evaporative_cooling() {
     assert_case_passes("evaporative-cooling");
 }
 
+/// Evaporation (Eqs. 2–6, 19) of a flat surface at 3300 K: mass loss at Eq. 19's rate
+/// within 1 % (measured 4e-7), metal + vapour mass to 1e-3 (8e-12), the Stefan flow above
+/// the surface within 1 % (6e-7), uniform temperature, energy budget.
+#[test]
+fn verification_evaporation_flat() {
+    assert_case_passes("evaporation-flat");
+}
+
+/// A case with evaporation needs the flow, the energy equation and an open face.
+#[test]
+fn evaporation_in_a_closed_box_is_refused() {
+    let text = keyhole::validate::cases::evaporation_flat_case().replace("z_max = \"outflow\"\n", "");
+    let err = keyhole::case::load_str(&text, "closed").err().expect("a closed box with evaporation is refused");
+    let msg = err.to_string();
+    assert!(msg.contains("physics.evaporation") && msg.contains("outflow"), "{msg}");
+    let text = keyhole::validate::cases::evaporation_flat_case().replace("flow = true\n", "");
+    let msg = keyhole::case::load_str(&text, "no flow").err().expect("evaporation without flow is refused").to_string();
+    assert!(msg.contains("physics.flow = true"), "{msg}");
+}
+
 /// A capillary wave at λ/h = 32 against Prosperetti's exact amplitude: largest deviation
 /// below 5 % of a₀ over t ω₀ ≤ 25 (measured: 1.7 %).
 #[test]

@@ -516,10 +516,14 @@ pub struct Physics {
     /// Buoyancy of the metal through ρ(T) (Boussinesq), with flow and thermal.
     #[serde(default = "yes")]
     pub buoyancy: bool,
-    /// Evaporative cooling of the metal surface (Eq. 24, seventh term), without the mass
-    /// loss of Eq. 19.
+    /// Evaporative cooling of the metal surface (Eq. 24, seventh term).
     #[serde(default)]
     pub evaporative_cooling: bool,
+    /// With evaporation: the Knudsen-layer equivalent of §2.2, the recoil's reaction on the
+    /// generated vapour (Eq. 3) and the inner boundary's pressure drop and density (Eqs. 5,
+    /// 6); false leaves only the mass transfer (Eqs. 2, 4, 19).
+    #[serde(default = "yes")]
+    pub knudsen_layer: bool,
     /// Gravity, m/s² (used by the flow solver).
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 3],
@@ -542,6 +546,7 @@ impl Default for Physics {
             recoil: true,
             buoyancy: true,
             evaporative_cooling: false,
+            knudsen_layer: true,
             gravity: default_gravity(),
         }
     }

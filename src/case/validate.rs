@@ -196,7 +196,16 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
         }
     }
     if ph.evaporation {
-        cx.fail(&["physics", "evaporation"], "true", "evaporation is not part of this build yet; set evaporation = false");
+        if !(ph.thermal && ph.flow) {
+            cx.fail(&["physics", "evaporation"], "true", "needs physics.thermal = true and physics.flow = true (the vapour forms from the metal's temperature and flows away)");
+        }
+        if ph.flow && !case.boundaries.kinds().contains(&Some(FaceKind::Outflow)) {
+            cx.fail(
+                &["physics", "evaporation"],
+                "true",
+                "needs at least one boundary face = \"outflow\": the vapour formed expands (∇·u = Σ ṁ/ρ) and must be able to leave a closed box",
+            );
+        }
     }
     let prescribed = case.flow.prescribed != PrescribedKind::None;
     // A DEM-only run: no energy equation, no flow, no prescribed flow: grains only.
@@ -360,14 +369,14 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
                 format!("must be above the liquidus ({} K): the metal boils before it melts", m.liquidus),
             );
         }
-        if ph.evaporative_cooling && ph.thermal {
+        if (ph.evaporative_cooling || ph.evaporation) && ph.thermal {
             for (key, value, unit) in [
                 ("boiling", m.boiling, "K"),
                 ("latent_heat_vaporization", m.latent_heat_vaporization, "J/kg"),
                 ("molar_mass", m.molar_mass, "kg/mol"),
             ] {
                 if value <= 0.0 {
-                    cx.fail(&["materials", "metal", key], value, format!("must be > 0 {unit} for physics.evaporative_cooling"));
+                    cx.fail(&["materials", "metal", key], value, format!("must be > 0 {unit} for physics.evaporative_cooling and physics.evaporation"));
                 }
             }
         }

@@ -100,6 +100,8 @@ pub struct FlowSolver {
     /// Density change of each cell's metal from the flow's constant metal density,
     /// α₁ (ρ₁(T) − ρ₁), kg/m³: its weight is the buoyancy (Boussinesq), when set.
     buoyancy: Option<Vec<f64>>,
+    /// Evaporation's coupling (Eqs. 3, 5, 6, 18), when it runs: see [`FlowSolver::set_evaporation`].
+    evaporation: Option<EvaporationCoupling>,
     /// Interface curvature of the metal, 1/m (output field).
     pub curvature: Vec<f64>,
     force: [Vec<f64>; 3],
@@ -115,6 +117,19 @@ pub struct FlowSolver {
     open: [bool; 6],
     /// The step of the last pressure operator, s.
     dt: f64,
+}
+
+/// What evaporation gives the flow each step.
+struct EvaporationCoupling {
+    /// Divergence source Σ ṁ_i/ρ_i per cell, 1/s (Eq. 18).
+    divergence: Vec<f64>,
+    /// Cells with a body force (the recoil's reaction on the vapour, Eq. 3): (cell, N/m³).
+    forces: Vec<(usize, [f64; 3])>,
+    /// K_IB ū_t per cell of the inner boundary, kg/(m² s²) (Eq. 5's reference velocity;
+    /// zero elsewhere), cell-centred.
+    darcy_target: [Vec<f64>; 3],
+    /// The cells whose `darcy_target` is set.
+    target_cells: Vec<usize>,
 }
 
 impl FlowSolver {
@@ -151,6 +166,7 @@ impl FlowSolver {
             marangoni: true,
             recoil: None,
             buoyancy: None,
+            evaporation: None,
             curvature: grid.zeros(),
             force: [grid.zeros(), grid.zeros(), grid.zeros()],
             p_op: Stencil7::zeros(&pg),
@@ -213,6 +229,79 @@ impl FlowSolver {
         g.fill_zero_gradient_halos(buoyancy);
     }
 
+    /// Evaporation's terms for the coming step, after the properties: the divergence source
+    /// of Eq. 18, the recoil's reaction on the generated vapour (Eq. 3), and on the inner
+    /// boundary the pressure drop −K_IB (u − ū_t) (implicit, like the Darcy damping) with
+    /// the density ρ̄_t/2 (Eqs. 5, 6).
+    pub fn set_evaporation(&mut self, ev: &crate::evaporation::Evaporation) {
+        let g = self.grid.clone();
+        let coupling = self.evaporation.get_or_insert_with(|| EvaporationCoupling {
+            divergence: g.zeros(),
+            forces: Vec::new(),
+            darcy_target: [g.zeros(), g.zeros(), g.zeros()],
+            target_cells: Vec::new(),
+        });
+        for &c in &coupling.target_cells {
+            for t in &mut coupling.darcy_target {
+                t[c] = 0.0;
+            }
+        }
+        coupling.target_cells.clear();
+        coupling.divergence.copy_from_slice(&ev.divergence);
+        coupling.forces.clear();
+        for &c in ev.cells() {
+            let f = [ev.vapor_force[0][c], ev.vapor_force[1][c], ev.vapor_force[2][c]];
+            if f != [0.0; 3] {
+                coupling.forces.push((c, f));
+            }
+        }
+        let k_ib = ev.params.inner_boundary_permeability;
+        for &(c, u, rho) in &ev.inner_boundary {
+            self.rho[c] = rho;
+            self.darcy[c] += k_ib;
+            for a in 0..3 {
+                coupling.darcy_target[a][c] = k_ib * u[a];
+            }
+            coupling.target_cells.push(c);
+        }
+    }
+
+    /// The cell densities ρ = Σα_i ρ_i (Eq. 1) of the coming step, kg/m³.
+    pub fn density(&self) -> &[f64] {
+        &self.rho
+    }
+
+    /// Evaporation's body forces (Eq. 3) at the faces: each cell's force split between its
+    /// two faces per axis (momentum is conserved).
+    fn add_evaporation_forces(&mut self) {
+        let Some(ev) = self.evaporation.as_ref() else { return };
+        let g = &self.grid;
+        let (n, s) = (g.n, g.stride());
+        for &(c, f) in &ev.forces {
+            let ijk = g.position(c);
+            for a in 0..3 {
+                if n[a] == 1 || f[a] == 0.0 {
+                    continue;
+                }
+                // low face of c, and its high face (the low face of the next cell; on a
+                // periodic axis the last cell's high face is stored as the first cell's low)
+                if ijk[a] > 0 || g.periodic[a] {
+                    self.force[a][c] += 0.5 * f[a];
+                }
+                if ijk[a] + 1 < n[a] {
+                    self.force[a][c + s[a]] += 0.5 * f[a];
+                } else if g.periodic[a] {
+                    self.force[a][c - (n[a] - 1) * s[a]] += 0.5 * f[a];
+                }
+            }
+        }
+        for a in 0..3 {
+            if g.periodic[a] && n[a] > 1 {
+                g.copy_periodic_faces(&mut self.force[a], a);
+            }
+        }
+    }
+
     /// Buoyancy of the metal (Boussinesq): the weight of α₁(ρ₁(T) − ρ₁) at each face, added
     /// to the face forces, N/m³ (the constant-density weight is the gravity term).
     fn add_buoyancy(&mut self) {
@@ -266,6 +355,16 @@ impl FlowSolver {
         0.5 * dt * (self.darcy[l] + self.darcy[r])
     }
 
+    /// The inner boundary's K_IB ū_t at the face between cells `l` and `r` along `a`,
+    /// N/m³ (Eq. 5's reference velocity; zero without evaporation).
+    #[inline]
+    fn darcy_target(&self, a: usize, l: usize, r: usize) -> f64 {
+        match &self.evaporation {
+            Some(e) if !e.target_cells.is_empty() => 0.5 * (e.darcy_target[a][l] + e.darcy_target[a][r]),
+            _ => 0.0,
+        }
+    }
+
     /// Largest stable step: advective (Courant `max_courant`) and capillary limits, s.
     pub fn step_limit(&self, velocity: &[Vec<f64>; 3], max_courant: f64) -> f64 {
         let h = self.grid.cell;
@@ -306,6 +405,7 @@ impl FlowSolver {
         let clock = std::time::Instant::now();
         self.surface_tension(metal);
         self.add_buoyancy();
+        self.add_evaporation_forces();
         self.pressure_operator(dt);
         report.seconds[0] = clock.elapsed().as_secs_f64();
         let clock = std::time::Instant::now();
@@ -504,7 +604,7 @@ impl FlowSolver {
                         }
                         // SAFETY: as below, entry c belongs to this task's plane.
                         unsafe {
-                            *ptr.4.at(c) = rho_f * vol / dt * u - vol * rho_f * adv;
+                            *ptr.4.at(c) = rho_f * vol / dt * u - vol * rho_f * adv + vol * this.darcy_target(a, l, r);
                             *ptr.5.at(c) = u;
                             *ptr.0.at(c) = diag as f32;
                         }
@@ -544,7 +644,7 @@ impl FlowSolver {
                     // this task only (couplings are stored on the low side of each cell).
                     let mut diag = (rho_f + this.darcy_density(l, r, dt)) * vol / dt;
                     unsafe {
-                        *pr.at(c) = rho_f * vol / dt * u - vol * rho_f * adv;
+                        *pr.at(c) = rho_f * vol / dt * u - vol * rho_f * adv + vol * this.darcy_target(a, l, r);
                         *pxx.at(c) = u;
                     }
                     // viscous couplings (Eq. 20: ∇·(μ∇u)) with their boundary treatment
@@ -787,7 +887,11 @@ impl FlowSolver {
         for k in 0..n[2] {
             for j in 0..n[1] {
                 for c in g.row(j, k) {
-                    let div: f64 = (0..3).map(|a| (velocity[a][c + s[a]] - velocity[a][c]) * area).sum();
+                    let mut div: f64 = (0..3).map(|a| (velocity[a][c + s[a]] - velocity[a][c]) * area).sum();
+                    if let Some(e) = &self.evaporation {
+                        // ∇·u = Σ ṁ_i/ρ_i (Eq. 18)
+                        div -= e.divergence[c] * area * h;
+                    }
                     self.p_rhs[c] = -div;
                     mean += -div;
                 }

@@ -50,10 +50,13 @@ pub struct Metrics {
     pub max_melt_speed_m_s: f64,
     /// Largest cell speed in vapour (vapour fraction ≥ 0.5), m/s.
     pub max_vapor_speed_m_s: f64,
+    /// Metal mass evaporated since t = 0 (Eq. 19), kg.
+    #[serde(rename = "evaporated_mass_kg")]
+    pub evaporated_mass_kg: f64,
 }
 
 /// Column names of `metrics.csv`, in order (the particle columns follow DESIGN.md's).
-pub const METRIC_COLUMNS: [&str; 24] = [
+pub const METRIC_COLUMNS: [&str; 25] = [
     "time_s",
     "step",
     "dt_s",
@@ -78,6 +81,7 @@ pub const METRIC_COLUMNS: [&str; 24] = [
     "residual_power_W",
     "max_melt_speed_m_s",
     "max_vapor_speed_m_s",
+    "evaporated_mass_kg",
 ];
 
 impl Metrics {
@@ -116,11 +120,12 @@ impl Metrics {
             residual_power_w: self.residual_power_w.max(o.residual_power_w),
             max_melt_speed_m_s: self.max_melt_speed_m_s.max(o.max_melt_speed_m_s),
             max_vapor_speed_m_s: self.max_vapor_speed_m_s.max(o.max_vapor_speed_m_s),
+            evaporated_mass_kg: self.evaporated_mass_kg.max(o.evaporated_mass_kg),
         }
     }
 
     /// Values in [`METRIC_COLUMNS`] order.
-    pub fn values(&self) -> [f64; 24] {
+    pub fn values(&self) -> [f64; 25] {
         [
             self.time_s,
             self.step as f64,
@@ -146,6 +151,7 @@ impl Metrics {
             self.residual_power_w,
             self.max_melt_speed_m_s,
             self.max_vapor_speed_m_s,
+            self.evaporated_mass_kg,
         ]
     }
 }

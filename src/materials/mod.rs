@@ -215,6 +215,18 @@ impl Material {
         0.54 * p0 * exponent.min(700.0).exp()
     }
 
+    /// Evaporation mass flux per unit of surface, 0.54 p0 √(M/(2πRT)) exp(L_v M (T − T_LV)/(R T
+    /// T_LV)) at `t` (K) for the ambient pressure `p0` (Pa), kg/(m² s): Eq. 19 without its
+    /// α₁/ΔL, the interface area per volume of a cell-aligned surface cell (the evaporation
+    /// module multiplies by the cell's interface area). Zero without a boiling point.
+    pub fn evaporation_mass_flux(&self, t: f64, p0: f64) -> f64 {
+        if self.boiling <= 0.0 || self.latent_heat_vaporization <= 0.0 || self.molar_mass <= 0.0 || t <= 0.0 {
+            return 0.0;
+        }
+        let speed_factor = (self.molar_mass / (2.0 * std::f64::consts::PI * GAS_CONSTANT * t)).sqrt();
+        self.recoil_pressure(t, p0) * speed_factor
+    }
+
     /// Surface tension, Eq. 23 with the continuity reading of ERRATA.md, N/m.
     pub fn surface_tension_at(&self, t: f64) -> f64 {
         surface_tension(t, self.solidus, self.liquidus, self.surface_tension, self.surface_tension_gradient)

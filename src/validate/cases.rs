@@ -84,6 +84,11 @@ pub const CASES: &[CaseDef] = &[
         run: evaporative_cooling,
     },
     CaseDef {
+        name: "evaporation-flat",
+        about: "evaporation of a flat Ti-6Al-4V surface at 3300 K (Eqs. 2–6, 19): mass loss rate, metal + vapour mass, Stefan flow",
+        run: evaporation_flat,
+    },
+    CaseDef {
         name: "hertz-impact",
         about: "DEM: undamped Hertz impacts, sphere-sphere and sphere-wall (contact time, overlap)",
         run: super::dem::hertz_impact,
@@ -1300,6 +1305,100 @@ fn evaporative_cooling(_size: Size, _plots: Option<&Path>) -> Result<Outcome, St
     let energy = rows.last().map_or(f64::NAN, |m| m.energy_error);
     out.checks.push(Check::bound("evaporative-cooling", "energy balance (loss accounted)", "1", 0.0, energy, energy.abs(), 1e-6));
     out.notes.push(format!("q = {flux:.4e} W/m², {} steps", sim.state.step));
+    Ok(out)
+}
+
+/// A 2D Ti-6Al-4V plate (100 × 200 µm, 5 µm cells, periodic in x, metal below 100 µm)
+/// under argon with an open top, everything at 3300 K, no gravity, no losses, evaporation
+/// with the Knudsen-layer equivalent (recoil and its reaction, inner boundary) for 2 µs.
+pub fn evaporation_flat_case() -> String {
+    r#"title = "evaporation of a flat surface"
+[domain]
+size = [1e-4, 5e-6, 2e-4]
+cell = 5e-6
+substrate_top = 1e-4
+[boundaries]
+x_min = "periodic"
+x_max = "periodic"
+z_max = "outflow"
+ambient_temperature = 3300.0
+[time]
+end = 2e-6
+max_dt = 4e-8
+output_every = 1e-6
+[physics]
+flow = true
+convection = false
+radiation = false
+evaporation = true
+gravity = [0.0, 0.0, 0.0]
+[output]
+fields = false
+plots = false
+"#
+    .to_string()
+}
+
+/// The flat surface of [`evaporation_flat_case`]: the metal's mass loss rate against Eq. 19
+/// (j(T) per unit surface), metal + vapour mass, the Stefan flow above the surface
+/// U = j (1/ρ_v − 1/ρ₁) (the volume the vapour adds), the temperature staying uniform and
+/// the energy budget.
+fn evaporation_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    let name = "evaporation-flat";
+    let setup = load_str(&evaporation_flat_case(), name).map_err(|e| format!("{name}: {e}"))?;
+    let mut sim = Simulation::new(setup);
+    let (rows, _) = drive_recording(name, &mut sim, |s| (s.state.time, s.state.evaporated_volume, s.metrics()))?;
+    let m = &sim.setup.metal;
+    let p0 = sim.setup.case.boundaries.ambient_pressure;
+    let t = 3300.0;
+    let (lv, molar, t_lv, r) = (m.latent_heat_vaporization, m.molar_mass, m.boiling, 8.314_462_618);
+    // Eq. 19 per unit surface, written out
+    let flux = 0.54 * p0 * (molar / (2.0 * std::f64::consts::PI * r * t)).sqrt() * (lv * molar * (t - t_lv) / (r * t * t_lv)).exp();
+    let g = sim.setup.grid.clone();
+    let area = g.n[0] as f64 * g.n[1] as f64 * g.cell * g.cell;
+    let ev = sim.evaporation.as_ref().ok_or("evaporation-flat: evaporation is off")?;
+    let (rho_metal, rho_vapor) = (ev.params.metal_density, ev.params.vapor_density);
+    // the rate over the second microsecond (the transfer starts one step after the rates)
+    let (t1, v1, _) = rows[rows.len() - 2];
+    let (t2, v2, last) = rows[rows.len() - 1];
+    let rate = (v2 - v1) * rho_metal / (t2 - t1);
+    out.checks.push(Check::relative(name, "metal mass loss rate of the flat surface at 3300 K (Eq. 19)", "kg/s", flux * area, rate, 0.01));
+    out.checks.push(Check::bound(
+        name,
+        "metal + vapour mass (vapour mass error)",
+        "1",
+        0.0,
+        last.mass_error_vapor,
+        last.mass_error_vapor.abs(),
+        1e-3,
+    ));
+    // the Stefan flow: mean vertical face speed in the top quarter of the gas
+    let (mut sum, mut count) = (0.0, 0.0);
+    for k in 3 * g.n[2] / 4..g.n[2] {
+        for i in 0..g.n[0] {
+            sum += sim.state.velocity[2][g.idx(i, 0, k)];
+            count += 1.0;
+        }
+    }
+    let stefan = flux * (1.0 / rho_vapor - 1.0 / rho_metal);
+    out.checks.push(Check::relative(name, "gas speed above the surface U = j (1/ρ_v − 1/ρ₁)", "m/s", stefan, sum / count, 0.01));
+    let spread = (0..g.n[2])
+        .flat_map(|k| (0..g.n[0]).map(move |i| (i, k)))
+        .map(|(i, k)| (sim.state.temperature[g.idx(i, 0, k)] - t).abs())
+        .fold(0.0, f64::max);
+    // (the gas fraction closes each cell's volume: where the projection leaves a residual
+    // divergence, 1e-10 of the source, the gas content and its enthalpy differ by as much)
+    out.checks.push(Check::bound(name, "temperature stays uniform (largest |T − 3300 K|)", "K", 0.0, spread, spread, 1e-4));
+    out.checks.push(Check::bound(name, "energy balance", "1", 0.0, last.energy_error, last.energy_error.abs(), 1e-9));
+    out.notes.push(format!(
+        "j = {flux:.4e} kg/(m² s), ρ₁ = {rho_metal:.1}, ρ_v = {rho_vapor:.4} kg/m³; evaporated {:.4e} kg in {} steps; regions V/IV/III: {}/{}/{} cells",
+        last.evaporated_mass_kg,
+        sim.state.step,
+        ev.report.vaporized_cells,
+        ev.report.inner_boundary_cells,
+        ev.report.generated_vapor_cells
+    ));
     Ok(out)
 }
 

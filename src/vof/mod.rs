@@ -40,6 +40,23 @@ pub struct VofReport {
     /// Volumes that left through open (outflow) boundary faces, m³.
     pub metal_outflow: f64,
     pub vapor_outflow: f64,
+    /// Metal volume removed by evaporation and vapour volume formed by it, m³ (Eq. 18's
+    /// ṁ_i/ρ_i sources).
+    pub metal_evaporated: f64,
+    pub vapor_formed: f64,
+}
+
+/// The mass transfer of evaporation over a step (Eq. 18's sources ṁ_i/ρ_i), on the cells
+/// that have one.
+pub struct MassTransfer<'a> {
+    pub cells: &'a [usize],
+    /// Metal lost per cell, kg/(m³ s).
+    pub metal_loss: &'a [f64],
+    /// Vapour gained per cell, kg/(m³ s).
+    pub vapor_gain: &'a [f64],
+    /// Densities of metal and vapour, kg/m³.
+    pub metal_density: f64,
+    pub vapor_density: f64,
 }
 
 /// Advection scratch space and scheme choice.
@@ -54,6 +71,9 @@ pub struct Vof {
     pub face_volumes: Option<[[Vec<f64>; 3]; 2]>,
     /// Whether the vapour's face volumes are all zero already (no vapour last step).
     vapor_faces_zero: bool,
+    /// The fractions the last step's mass transfer changed: (cell, metal fraction removed,
+    /// vapour fraction added).
+    pub transfer: Vec<(usize, f64, f64)>,
 }
 
 impl Vof {
@@ -65,6 +85,7 @@ impl Vof {
             upper: grid.zeros(),
             face_volumes: None,
             vapor_faces_zero: true,
+            transfer: Vec::new(),
         }
     }
 
@@ -74,7 +95,10 @@ impl Vof {
         self.face_volumes = Some([faces(), faces()]);
     }
 
-    /// Advances the three fractions by `dt` (s) with face fluxes `flux` (m³/s).
+    /// Advances the three fractions by `dt` (s) with face fluxes `flux` (m³/s) and, where
+    /// evaporation runs, its mass transfer (whose volume sources the fluxes' divergence
+    /// carries).
+    #[allow(clippy::too_many_arguments)]
     pub fn advect(
         &mut self,
         grid: &Grid,
@@ -83,7 +107,9 @@ impl Vof {
         gas: &mut [f64],
         flux: &[Vec<f64>; 3],
         dt: f64,
+        transfer: Option<&MassTransfer>,
     ) -> VofReport {
+        self.transfer.clear();
         let courant = isoadvector::courant(grid, flux, dt);
         let geometric = match self.scheme {
             Scheme::IsoAdvector => true,
@@ -105,8 +131,21 @@ impl Vof {
             report.metal_clipped = r.clipped_volume;
             report.metal_outflow = r.outflow_volume;
         }
+        // evaporation's metal loss (Eq. 18, ṁ₁/ρ₁), at most what the cell holds
+        if let Some(t) = transfer {
+            for &c in t.cells {
+                let removed = (t.metal_loss[c] * dt / t.metal_density).min(metal[c].max(0.0));
+                let added = t.vapor_gain[c] * dt / t.vapor_density;
+                if removed > 0.0 || added > 0.0 {
+                    metal[c] -= removed;
+                    report.metal_evaporated += removed * grid.cell_volume();
+                    self.transfer.push((c, removed, added));
+                }
+            }
+            grid.fill_zero_gradient_halos(metal);
+        }
         // the vapour: only where there is some
-        let any_vapor = grid.max(vapor) > 0.0;
+        let any_vapor = grid.max(vapor) > 0.0 || !self.transfer.is_empty();
         if any_vapor {
             let vapor_geometric = match self.scheme {
                 Scheme::IsoAdvector => true,
@@ -135,6 +174,19 @@ impl Vof {
             for a in &mut f[1] {
                 a.iter_mut().for_each(|v| *v = 0.0);
             }
+        }
+        // the vapour formed (Eq. 18, ṁ₂/ρ₂), within the space the metal leaves
+        if !self.transfer.is_empty() {
+            for entry in &mut self.transfer {
+                let c = entry.0;
+                let room = (1.0 - metal[c] - vapor[c]).max(0.0);
+                let added = entry.2.min(room);
+                report.vapor_clipped += entry.2 - added;
+                entry.2 = added;
+                vapor[c] += added;
+                report.vapor_formed += added * grid.cell_volume();
+            }
+            grid.fill_zero_gradient_halos(vapor);
         }
         self.vapor_faces_zero = !any_vapor;
         self.face_volumes = faces;
@@ -189,7 +241,7 @@ mod tests {
         let mut vof = Vof::new(&g, Scheme::IsoAdvector);
         let dt = 0.4 / n as f64; // Courant 0.7
         for _ in 0..60 {
-            let r = vof.advect(&g, &mut m, &mut v, &mut ga, &flux, dt);
+            let r = vof.advect(&g, &mut m, &mut v, &mut ga, &flux, dt, None);
             assert!(r.metal_clipped.abs() < 1e-12 * v0, "{r:?}");
         }
         assert!((phase_volume(&g, &m) / v0 - 1.0).abs() < 1e-12);
@@ -225,7 +277,7 @@ mod tests {
         let mut clipped = 0.0;
         let mut used = (true, true);
         for _ in 0..40 {
-            let r = vof.advect(&g, &mut m, &mut v, &mut ga, &flux, dt);
+            let r = vof.advect(&g, &mut m, &mut v, &mut ga, &flux, dt, None);
             clipped += r.vapor_clipped;
             used = (r.metal_geometric, r.vapor_geometric);
             for k in 0..n {
@@ -283,7 +335,7 @@ mod tests {
         let dt = 0.7 / n as f64;
         for step in 0..40 {
             // metal at Co = 0.7 by isoAdvector; the vapour always by MULES
-            let r = vof.advect(&g, &mut m, &mut v, &mut ga, &flux, dt);
+            let r = vof.advect(&g, &mut m, &mut v, &mut ga, &flux, dt, None);
             assert!(r.metal_geometric && !r.vapor_geometric);
             m_out += r.metal_outflow;
             v_out += r.vapor_outflow;
@@ -327,7 +379,7 @@ mod deformation {
         let start = std::time::Instant::now();
         for s in 0..steps {
             flow.fill((s as f64 + 0.5) * dt, &mut flux);
-            vof.advect(&g, &mut m, &mut v, &mut ga, &flux, dt);
+            vof.advect(&g, &mut m, &mut v, &mut ga, &flux, dt, None);
         }
         let secs = start.elapsed().as_secs_f64();
         let mut err = 0.0;
