@@ -91,6 +91,14 @@ pub struct EvaporationReport {
     pub rate: f64,
 }
 
+/// What an update set, cell by cell (see [`Evaporation::snapshot`]).
+pub struct EvaporationSnapshot {
+    #[allow(clippy::type_complexity)]
+    cells: Vec<(usize, u8, [f64; 4], [f64; 3])>,
+    inner_boundary: Vec<(usize, [f64; 3], f64)>,
+    report: EvaporationReport,
+}
+
 /// The model's fields (allocated once).
 pub struct Evaporation {
     grid: Grid,
@@ -136,6 +144,46 @@ impl Evaporation {
     /// force or a divergence source is among them).
     pub fn cells(&self) -> &[usize] {
         &self.touched
+    }
+
+    /// A copy of what the last update set (sparse: its cells), for undoing a step.
+    pub fn snapshot(&self) -> EvaporationSnapshot {
+        let cells = self
+            .touched
+            .iter()
+            .map(|&c| {
+                let force = [self.vapor_force[0][c], self.vapor_force[1][c], self.vapor_force[2][c]];
+                (c, self.region[c], [self.metal_loss[c], self.vapor_gain[c], self.vapor_energy[c], self.divergence[c]], force)
+            })
+            .collect();
+        EvaporationSnapshot { cells, inner_boundary: self.inner_boundary.clone(), report: self.report }
+    }
+
+    /// Puts back what [`Evaporation::snapshot`] copied.
+    pub fn restore(&mut self, snap: &EvaporationSnapshot) {
+        for &c in &self.touched {
+            self.region[c] = Region::None as u8;
+            for f in [&mut self.metal_loss, &mut self.vapor_gain, &mut self.vapor_energy, &mut self.divergence] {
+                f[c] = 0.0;
+            }
+            for f in &mut self.vapor_force {
+                f[c] = 0.0;
+            }
+        }
+        self.touched.clear();
+        for &(c, region, [loss, gain, energy, div], force) in &snap.cells {
+            self.region[c] = region;
+            self.metal_loss[c] = loss;
+            self.vapor_gain[c] = gain;
+            self.vapor_energy[c] = energy;
+            self.divergence[c] = div;
+            for a in 0..3 {
+                self.vapor_force[a][c] = force[a];
+            }
+            self.touched.push(c);
+        }
+        self.inner_boundary.clone_from(&snap.inner_boundary);
+        self.report = snap.report;
     }
 
     /// Whether any cell evaporates.

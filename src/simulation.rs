@@ -30,6 +30,17 @@ pub enum SimError {
     GrainsLost { count: u64, time: f64, step: u64 },
 }
 
+/// How many times a step whose flow went wrong (non-finite or out-of-range fields, an
+/// unconverged pressure solve) is undone and halved before the run stops.
+pub const FLOW_RETRIES: usize = 6;
+
+impl SimError {
+    /// Whether a smaller step may cure this failure of a flow step.
+    pub fn retryable(&self) -> bool {
+        matches!(self, SimError::NonPhysical { .. } | SimError::PressureNotConverged { .. })
+    }
+}
+
 /// Copies of the fields a moving-phase step changes.
 pub struct MovingFields {
     pub metal: Vec<f64>,
@@ -273,6 +284,9 @@ pub struct Simulation {
     pub dem: Option<DemState>,
     /// Evaporation (Eqs. 2–6, 19), when `physics.evaporation` is on.
     pub evaporation: Option<crate::evaporation::Evaporation>,
+    /// Tests: the next this-many checks of a completed step fail (to exercise the undo).
+    #[cfg(test)]
+    pub(crate) failing_checks: usize,
 }
 
 impl Simulation {
@@ -388,6 +402,8 @@ impl Simulation {
             vof.track_face_volumes(&g);
         }
         Simulation {
+            #[cfg(test)]
+            failing_checks: 0,
             moving_before,
             evaporation,
             flow,
@@ -465,23 +481,55 @@ impl Simulation {
     }
 
     /// Advances one step of `dt` (s), halving it and retrying while the energy solve does
-    /// not converge. Returns the step actually taken.
+    /// not converge, and — where the phases move and there are no grains — while the step
+    /// ends with a non-finite or out-of-range field or an unconverged pressure solve (at
+    /// most [`FLOW_RETRIES`] times). Returns the step actually taken.
     pub fn advance_with_retries(&mut self, dt: f64) -> Result<StepReport, SimError> {
         let mut dt = dt;
         let mut retries = 0;
+        let mut flow_retries = 0;
+        // what a completed step changes beyond the fields `advance` keeps copies of
+        let clock_before = (self.state.time, self.state.step);
+        let budget_before = self.state.budget;
+        let evaporation_before = self.evaporation.as_ref().map(|e| e.snapshot());
         loop {
             if let Some(report) = self.advance(dt) {
-                self.check_state()?;
-                return Ok(report);
+                match self.check_state() {
+                    Ok(()) => {
+                        self.record_history(dt);
+                        return Ok(report);
+                    }
+                    Err(e) if self.moving_before.is_some() && self.dem.is_none() && flow_retries < FLOW_RETRIES && e.retryable() => {
+                        // undo the whole step and take half of it
+                        if std::env::var_os("KEYHOLE_DEBUG").is_some() {
+                            eprintln!("debug: step of {dt:.3e} s undone and halved: {e}");
+                        }
+                        (self.state.time, self.state.step) = clock_before;
+                        self.state.budget = budget_before;
+                        if let (Some(ev), Some(snap)) = (self.evaporation.as_mut(), evaporation_before.as_ref()) {
+                            ev.restore(snap);
+                        }
+                        if let Some(m) = &self.moving_before {
+                            m.restore(&mut self.state);
+                        }
+                        self.thermal.forget_history();
+                        flow_retries += 1;
+                        self.totals.retries += 1;
+                    }
+                    Err(e) => return Err(e),
+                }
+            } else {
+                retries += 1;
+                self.totals.retries += 1;
+                if retries > 12 {
+                    self.state.temperature.copy_from_slice(&self.t_before);
+                    self.state.enthalpy.copy_from_slice(&self.e_before);
+                    return Err(SimError::NotConverged { time: self.state.time, dt, retries });
+                }
             }
-            // `advance` committed nothing but T and E: undo those and retry with dt/2.
+            // `advance` committed nothing else but T and E: undo those and retry with dt/2.
             self.state.temperature.copy_from_slice(&self.t_before);
             self.state.enthalpy.copy_from_slice(&self.e_before);
-            retries += 1;
-            self.totals.retries += 1;
-            if retries > 12 {
-                return Err(SimError::NotConverged { time: self.state.time, dt, retries });
-            }
             dt *= 0.5;
         }
     }
@@ -528,7 +576,24 @@ impl Simulation {
     /// Stops on non-finite or non-positive temperatures, volume fractions outside
     /// [−1e-6, 1 + 1e-6], non-finite velocities (naming the first bad cell), a pressure
     /// solve that did not converge, and non-finite grain velocities.
-    fn check_state(&self) -> Result<(), SimError> {
+    fn check_state(&mut self) -> Result<(), SimError> {
+        #[cfg(test)]
+        if self.failing_checks > 0 {
+            self.failing_checks -= 1;
+            let s = &self.state;
+            return Err(SimError::NonPhysical {
+                quantity: "test failure",
+                value: f64::NAN,
+                i: 0,
+                j: 0,
+                k: 0,
+                x: 0.0,
+                y: 0.0,
+                z: 0.0,
+                time: s.time,
+                step: s.step,
+            });
+        }
         if let Some(d) = &self.dem {
             if d.engine.stats.non_finite > 0 {
                 return Err(SimError::GrainsLost { count: d.engine.stats.non_finite, time: self.state.time, step: self.state.step });
@@ -660,6 +725,45 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A flow step that fails its checks is undone completely and taken again with half
+    /// the step: the result is that of taking the half step directly, with evaporation
+    /// running (its rates of the last step restored too). Not bit for bit: the undone
+    /// attempt changes the first guess of the energy solve, so the temperatures agree to
+    /// the solver's tolerance and what depends on them to as much.
+    #[test]
+    fn a_failed_flow_step_is_undone_and_halved() {
+        let text = crate::validate::cases::evaporation_flat_case();
+        let new = || Simulation::new(crate::case::load_str(&text, "retry").unwrap());
+        let (mut a, mut b) = (new(), new());
+        for sim in [&mut a, &mut b] {
+            for _ in 0..3 {
+                sim.advance_with_retries(4e-8).unwrap();
+            }
+        }
+        a.failing_checks = 1;
+        let taken = a.advance_with_retries(4e-8).unwrap();
+        assert_eq!(taken.dt, 2e-8);
+        assert_eq!(a.totals.retries, 1);
+        b.advance_with_retries(2e-8).unwrap();
+        for _ in 0..2 {
+            a.advance_with_retries(4e-8).unwrap();
+            b.advance_with_retries(4e-8).unwrap();
+        }
+        assert_eq!((a.state.time, a.state.step), (b.state.time, b.state.step));
+        let close = |x: f64, y: f64, what: &str| assert!((x - y).abs() <= 1e-9 * x.abs().max(y.abs()), "{what}: {x} vs {y}");
+        let (ba, bb) = (a.state.budget, b.state.budget);
+        close(ba.advected_out, bb.advected_out, "advected out");
+        close(ba.evaporation, bb.evaporation, "evaporation enthalpy");
+        close(a.state.evaporated_volume, b.state.evaporated_volume, "evaporated volume");
+        assert!(a.state.evaporated_volume > 0.0);
+        let largest = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+        assert!(largest(&a.state.metal, &b.state.metal) < 1e-12);
+        assert!(largest(&a.state.vapor, &b.state.vapor) < 1e-9);
+        assert!(largest(&a.state.velocity[2], &b.state.velocity[2]) < 1e-6, "{}", largest(&a.state.velocity[2], &b.state.velocity[2]));
+        let dt_max = largest(&a.state.temperature, &b.state.temperature);
+        assert!(dt_max < 1e-6, "{dt_max}");
+    }
 
     #[test]
     fn a_grain_with_a_non_finite_velocity_stops_the_run() {

@@ -165,7 +165,7 @@ impl Simulation {
             self.flow = Some(flow);
         }
 
-        // Book-keeping: clock, energy budget, melt history.
+        // Book-keeping: clock, energy budget (the melt history once the step is accepted).
         self.state.time += dt;
         self.state.step += 1;
         let b = &mut self.state.budget;
@@ -173,13 +173,6 @@ impl Simulation {
         b.absorbed += thermal.flows.absorbed * dt;
         b.surface_loss += thermal.flows.surface_loss * dt;
         b.boundary_inflow += thermal.flows.boundary_inflow * dt;
-        if thermal_on {
-            let clock = Instant::now();
-            let s = &mut self.state;
-            let t_mid = self.setup.metal.melting_midpoint();
-            record_melt_history(&self.setup.grid, &mut s.history, &self.t_before, &s.temperature, &s.metal, t_mid, s.time, dt);
-            self.timers.add("melt history", clock);
-        }
         let linear_iterations: usize = thermal.solves.iter().map(|s| s.iterations).sum();
         self.totals.linear_iterations += linear_iterations as u64;
         self.totals.linear_solves += thermal.solves.len() as u64;
@@ -194,6 +187,18 @@ impl Simulation {
             linear_iterations,
         };
         Some(self.last)
+    }
+
+    /// The melt history of the step just accepted (the time each cell solidified, the
+    /// gradient and cooling rate then): after the checks, so a retried step leaves none.
+    pub(crate) fn record_history(&mut self, dt: f64) {
+        if self.setup.case.physics.thermal {
+            let clock = Instant::now();
+            let s = &mut self.state;
+            let t_mid = self.setup.metal.melting_midpoint();
+            record_melt_history(&self.setup.grid, &mut s.history, &self.t_before, &s.temperature, &s.metal, t_mid, s.time, dt);
+            self.timers.add("melt history", clock);
+        }
     }
 
     /// (6) The energy moves with the phases (Eq. 24's advection terms), with the face volumes

@@ -811,6 +811,14 @@ impl ThermalSolver {
         self.pending = true;
     }
 
+    /// Forgets the accepted steps of the first guess (after a step was undone: T^n
+    /// repeats, so the next guess is T^n itself).
+    pub fn forget_history(&mut self) {
+        self.previous = None;
+        self.previous2 = None;
+        self.pending = false;
+    }
+
     /// Records the step of `dt` (s) whose energy solve converged: its start temperature
     /// becomes the history of the next first guess.
     fn accept_step(&mut self, dt: f64) {
