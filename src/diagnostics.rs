@@ -177,6 +177,60 @@ pub fn keyhole_depth(grid: &Grid, metal: &[f64], substrate_top: f64) -> f64 {
     (substrate_top - lowest).max(0.0)
 }
 
+/// Angle of the keyhole's front wall from the horizontal, degrees (the paper's θ, Fig. 10D;
+/// 90° is a vertical wall): in the row along the scan direction `dir` (x or y, whichever
+/// it is closer to) through the deepest point of the depression, the depth profile
+/// d(s) = `substrate_top` − Σ_k α₁ ΔL is followed from the deepest point forwards; θ is
+/// the secant slope of the wall between where d falls to 90 % and to 10 % of the deepest
+/// (crossings interpolated between cell centres). 0 without a depression two cells deep.
+pub fn front_wall_angle(grid: &Grid, metal: &[f64], substrate_top: f64, dir: [f64; 2]) -> f64 {
+    let n = grid.n;
+    let a = if dir[0].abs() >= dir[1].abs() { 0 } else { 1 };
+    let b = 1 - a;
+    let forward: isize = if dir[a] >= 0.0 { 1 } else { -1 };
+    let h = grid.cell;
+    let depth_at = |s: usize, t: usize| -> f64 {
+        let (i, j) = if a == 0 { (s, t) } else { (t, s) };
+        let height: f64 = (0..n[2]).map(|k| metal[grid.idx(i, j, k)]).sum::<f64>() * h;
+        substrate_top - (grid.origin[2] + height)
+    };
+    // the deepest column
+    let (mut deepest, mut at) = (f64::NEG_INFINITY, (0, 0));
+    for t in 0..n[b] {
+        for s in 0..n[a] {
+            let d = depth_at(s, t);
+            if d > deepest {
+                deepest = d;
+                at = (s, t);
+            }
+        }
+    }
+    if deepest < 2.0 * h {
+        return 0.0;
+    }
+    // where the profile ahead of the deepest point crosses a depth, s (m from the deepest)
+    let crossing = |level: f64| -> Option<f64> {
+        let (mut s, mut d) = (at.0 as isize, deepest);
+        loop {
+            let next = s + forward;
+            if next < 0 || next >= n[a] as isize {
+                return None;
+            }
+            let dn = depth_at(next as usize, at.1);
+            if dn <= level {
+                let from_deepest = (s - at.0 as isize).unsigned_abs() as f64 + (d - level) / (d - dn);
+                return Some(from_deepest * h);
+            }
+            (s, d) = (next, dn);
+        }
+    };
+    match (crossing(0.9 * deepest), crossing(0.1 * deepest)) {
+        (Some(s90), Some(s10)) if s10 > s90 => (0.8 * deepest / (s10 - s90)).atan().to_degrees(),
+        (Some(_), Some(_)) => 90.0,
+        _ => 0.0,
+    }
+}
+
 /// Records solidification events of the step from `t_old` to `t_new` (K) ending at `time`
 /// (s) after `dt` (s): cells of metal that cooled through `t_mid`, with the interpolated
 /// crossing time, |∇T| and the cooling rate; updates the peak temperature.
@@ -228,6 +282,35 @@ pub fn record_melt_history(
 
 #[cfg(test)]
 mod tests {
+    /// A V-shaped depression with a 60° front wall and a 30° rear wall reads 60° along +x
+    /// and 30° along −x, at any depth that spans a few cells; a flat plate reads 0.
+    #[test]
+    fn front_wall_angle_of_a_wedge() {
+        let h = 5e-6;
+        let g = Grid::new([80, 1, 60], h, [0.0; 3], [false, true, false], 2);
+        let top = 200e-6;
+        let mut metal = g.zeros();
+        let (x0, depth) = (200e-6, 100e-6);
+        let (front, rear) = (60f64.to_radians().tan(), 30f64.to_radians().tan());
+        for i in 0..80 {
+            // the surface height of column i: its mean over the column (exact for a wedge
+            // whose kink is at a column edge)
+            let x = (i as f64 + 0.5) * h;
+            let d = if x >= x0 { (depth - (x - x0) * front).max(0.0) } else { (depth - (x0 - x) * rear).max(0.0) };
+            let height = top - d;
+            for k in 0..60 {
+                let z0 = k as f64 * h;
+                metal[g.idx(i, 0, k)] = ((height - z0) / h).clamp(0.0, 1.0);
+            }
+        }
+        let forward = front_wall_angle(&g, &metal, top, [1.0, 0.0]);
+        let backward = front_wall_angle(&g, &metal, top, [-1.0, 0.0]);
+        assert!((forward - 60.0).abs() < 1.0, "{forward}");
+        assert!((backward - 30.0).abs() < 1.0, "{backward}");
+        let flat: Vec<f64> = (0..g.len()).map(|c| if c < g.idx(0, 0, 40) { 1.0 } else { 0.0 }).collect();
+        assert_eq!(front_wall_angle(&g, &flat, top, [1.0, 0.0]), 0.0);
+    }
+
     use super::*;
 
     /// A linear temperature field T = T0 − G·(distance below the top): the interpolated

@@ -718,6 +718,7 @@ impl Simulation {
             })),
             max_vapor_speed_m_s: self.comm.max(crate::flow::max_cell_speed_where(g, &s.flux, |c| s.vapor[c] >= 0.5)),
             evaporated_mass_kg: s.evaporated_volume * rho_metal,
+            front_wall_angle_deg: diagnostics::front_wall_angle(g, &s.metal, top, dir),
         }
     }
 }

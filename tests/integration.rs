@@ -101,7 +101,7 @@ fn bad_input_is_refused_with_exit_2_naming_key_line_value_and_range() {
         ("unknown material", &(SMALL.to_string() + "[materials]\nmetal = \"steel\"\n"), &["materials.metal", "steel", "Ti6Al4V"]),
         ("one periodic face", &SMALL.replace("[boundaries.temperature]", "[boundaries]\nx_min = \"periodic\"\n[boundaries.temperature]"), &["boundaries.x_max", "periodic"]),
         ("absorptivity above 1", &SMALL.replace("spot_diameter = 80e-6", "spot_diameter = 80e-6\nabsorption = 1.5"), &["laser.absorption", "1.5"]),
-        ("evaporation not built", &(SMALL.to_string() + "[physics]\nevaporation = true\n"), &["physics.evaporation", "not part of this build"]),
+        ("evaporation without flow", &(SMALL.to_string() + "[physics]\nevaporation = true\n"), &["physics.evaporation", "physics.flow = true"]),
         (
             "boiling below the liquidus",
             &(SMALL.to_string() + "[materials.metal]\nbase = \"Ti6Al4V\"\nboiling = 1800.0\n"),
@@ -473,7 +473,7 @@ fn a_dem_only_rain_run_writes_grains_metrics_and_summary() {
     assert_eq!(&header[..12], &METRIC_COLUMNS[..12].iter().map(|s| s.to_string()).collect::<Vec<_>>()[..]);
     assert_eq!(&header[15..19], &["particles", "particles_removed", "particle_kinetic_energy_J", "particle_max_speed_m_s"]);
     assert_eq!(&header[19..22], &["laser_power_W", "escaped_power_W", "residual_power_W"]);
-    assert_eq!(&header[22..], &["max_melt_speed_m_s", "max_vapor_speed_m_s"]);
+    assert_eq!(&header[22..], &["max_melt_speed_m_s", "max_vapor_speed_m_s", "evaporated_mass_kg", "front_wall_angle_deg"]);
     let last = mrows.last().unwrap();
     assert_eq!(last[15] as usize, n);
     // the counts are written as integers, the rest in scientific notation

@@ -53,10 +53,12 @@ pub struct Metrics {
     /// Metal mass evaporated since t = 0 (Eq. 19), kg.
     #[serde(rename = "evaporated_mass_kg")]
     pub evaporated_mass_kg: f64,
+    /// Angle of the keyhole's front wall from the horizontal, degrees (0: no keyhole).
+    pub front_wall_angle_deg: f64,
 }
 
 /// Column names of `metrics.csv`, in order (the particle columns follow DESIGN.md's).
-pub const METRIC_COLUMNS: [&str; 25] = [
+pub const METRIC_COLUMNS: [&str; 26] = [
     "time_s",
     "step",
     "dt_s",
@@ -82,6 +84,7 @@ pub const METRIC_COLUMNS: [&str; 25] = [
     "max_melt_speed_m_s",
     "max_vapor_speed_m_s",
     "evaporated_mass_kg",
+    "front_wall_angle_deg",
 ];
 
 impl Metrics {
@@ -121,11 +124,12 @@ impl Metrics {
             max_melt_speed_m_s: self.max_melt_speed_m_s.max(o.max_melt_speed_m_s),
             max_vapor_speed_m_s: self.max_vapor_speed_m_s.max(o.max_vapor_speed_m_s),
             evaporated_mass_kg: self.evaporated_mass_kg.max(o.evaporated_mass_kg),
+            front_wall_angle_deg: self.front_wall_angle_deg.max(o.front_wall_angle_deg),
         }
     }
 
     /// Values in [`METRIC_COLUMNS`] order.
-    pub fn values(&self) -> [f64; 25] {
+    pub fn values(&self) -> [f64; 26] {
         [
             self.time_s,
             self.step as f64,
@@ -152,6 +156,7 @@ impl Metrics {
             self.max_melt_speed_m_s,
             self.max_vapor_speed_m_s,
             self.evaporated_mass_kg,
+            self.front_wall_angle_deg,
         ]
     }
 }
