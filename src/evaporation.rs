@@ -404,7 +404,9 @@ impl Evaporation {
                 Some(c) => field[c],
                 None => {
                     // beyond a non-periodic side: the boundary cell's value (zero gradient)
-                    let clamped = [0, 1, 2].map(|a| if g.periodic[a] { q[a].rem_euclid(g.n[a] as isize) } else { q[a].clamp(0, g.n[a] as isize - 1) });
+                    let clamped =
+                        [0, 1, 2]
+                            .map(|a| if g.periodic[a] { q[a].rem_euclid(g.n[a] as isize) } else { q[a].clamp(0, g.n[a] as isize - 1) });
                     field[g.idx(clamped[0] as usize, clamped[1] as usize, clamped[2] as usize)]
                 }
             }

@@ -236,6 +236,14 @@ impl Grid {
         (0..self.n[2]).into_par_iter().map(f).reduce(|| f64::NEG_INFINITY, f64::max)
     }
 
+    /// Maxima of the two values of `f(k)` over interior planes.
+    pub fn max_planes_pair<F>(&self, f: F) -> (f64, f64)
+    where
+        F: Fn(usize) -> (f64, f64) + Sync + Send,
+    {
+        (0..self.n[2]).into_par_iter().map(f).reduce(|| (f64::NEG_INFINITY, f64::NEG_INFINITY), |a, b| (a.0.max(b.0), a.1.max(b.1)))
+    }
+
     /// Sum of a field over interior cells (reproducible).
     pub fn sum(&self, field: &[f64]) -> f64 {
         self.sum_planes(|k| {

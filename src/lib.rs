@@ -31,6 +31,7 @@ pub mod run;
 pub mod simulation;
 pub mod state;
 pub mod step;
+pub mod sweep;
 pub mod thermal;
 pub mod validate;
 pub mod vof;

@@ -62,6 +62,30 @@ enum Command {
         #[command(subcommand)]
         kind: BenchKind,
     },
+    /// Process map: run the case over a grid of laser powers and scan speeds (resumable),
+    /// writing sweep.csv and pv_map.png.
+    Sweep {
+        /// Base case file (TOML) with a moving laser path.
+        case: PathBuf,
+        /// Laser powers, W, comma-separated (e.g. 156,208,312).
+        #[arg(long, value_delimiter = ',', required = true)]
+        power: Vec<f64>,
+        /// Scan speeds, m/s, comma-separated (e.g. 0.4,0.7,1.2).
+        #[arg(long, value_delimiter = ',', required = true)]
+        speed: Vec<f64>,
+        /// Sweep folder [default: out/<case name>-sweep].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Cases run side by side [default: half the cores, at least one].
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Worker threads shared by the cases [default: all cores].
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress lines.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Print the case-file reference (docs/case-reference.md).
     Docs,
 }
@@ -348,6 +372,47 @@ fn main() -> ExitCode {
                 run_bench(threads, || keyhole::bench::dem_pour(particles, steps, dt))
             }
         },
+        Command::Sweep { case, power, speed, out, jobs, threads, quiet } => {
+            if let Err(e) = set_threads(threads) {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
+            }
+            if jobs == Some(0) {
+                eprintln!("error: --jobs must be at least 1");
+                return ExitCode::from(2);
+            }
+            let stem = case.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "case".into());
+            let out = out.unwrap_or_else(|| PathBuf::from("out").join(format!("{stem}-sweep")));
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let opts = keyhole::sweep::SweepOptions {
+                powers: power,
+                speeds: speed,
+                out: out.clone(),
+                jobs: jobs.unwrap_or((cores / 2).max(1)),
+                progress: !quiet,
+            };
+            match keyhole::sweep::sweep(&case, &opts) {
+                Ok(points) => {
+                    let failed = points.iter().filter(|p| p.status.starts_with("failed")).count();
+                    if !quiet {
+                        eprintln!("sweep: {} cases, {} failed; {}/{{sweep.csv, pv_map.png}}", points.len(), failed, out.display());
+                    }
+                    if failed > 0 {
+                        ExitCode::from(1)
+                    } else {
+                        ExitCode::SUCCESS
+                    }
+                }
+                Err(e @ keyhole::sweep::SweepError::Input(_)) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(2)
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    ExitCode::from(1)
+                }
+            }
+        }
         Command::Docs => {
             print!("{}", reference::markdown());
             ExitCode::SUCCESS

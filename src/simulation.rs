@@ -389,6 +389,7 @@ impl Simulation {
                 pressure_tolerance: 1e-10,
                 viscous_tolerance: 1e-10,
                 max_iterations: 200,
+                semi_lagrangian: c.flow.momentum_advection == crate::case::MomentumAdvection::SemiLagrangian,
             };
             let mut f = crate::flow::ns::FlowSolver::new(&g, params, props);
             f.marangoni = c.physics.marangoni;
@@ -475,7 +476,13 @@ impl Simulation {
     pub fn next_dt(&self, next_output: f64) -> f64 {
         let mut courant_dt = if self.courant_rate > 0.0 { self.setup.case.time.max_courant / self.courant_rate } else { f64::INFINITY };
         if let Some(f) = &self.flow {
-            courant_dt = courant_dt.min(f.step_limit(&self.state.velocity, self.setup.case.time.max_courant));
+            let t = &self.setup.case.time;
+            courant_dt = courant_dt.min(f.step_limit(
+                &self.state.velocity,
+                &self.state.metal,
+                t.max_courant,
+                t.max_gas_courant.unwrap_or(t.max_courant),
+            ));
         }
         step_size(&self.setup, self.state.time, next_output, courant_dt)
     }
@@ -685,8 +692,8 @@ impl Simulation {
         // (ρ₁/ρ₂ times the metal volume: the vapour's error is that of metal + vapour mass)
         let (rho_metal, rho_vapor) = self.evaporation.as_ref().map_or((1.0, 1.0), |e| (e.params.metal_density, e.params.vapor_density));
         let metal_now = self.comm.sum(crate::vof::phase_volume(g, &s.metal)) + s.outflow_volume[0] + s.evaporated_volume;
-        let vapor_now = self.comm.sum(crate::vof::phase_volume(g, &s.vapor)) + s.outflow_volume[1]
-            - s.evaporated_volume * rho_metal / rho_vapor;
+        let vapor_now =
+            self.comm.sum(crate::vof::phase_volume(g, &s.vapor)) + s.outflow_volume[1] - s.evaporated_volume * rho_metal / rho_vapor;
         Metrics {
             time_s: s.time,
             step: s.step,
@@ -764,6 +771,77 @@ mod tests {
         assert!(largest(&a.state.velocity[2], &b.state.velocity[2]) < 1e-6, "{}", largest(&a.state.velocity[2], &b.state.velocity[2]));
         let dt_max = largest(&a.state.temperature, &b.state.temperature);
         assert!(dt_max < 1e-6, "{dt_max}");
+    }
+
+    /// A shear wave u_x = U₀ sin(κz) carried by a uniform w at Courant 2.3 (inviscid,
+    /// periodic, one fluid): the semi-Lagrangian momentum advection is stable there and
+    /// matches its exact discrete solution — per step the Fourier factor
+    /// G = e^{−iκmh} ((1 − w) + w e^{−iκh}) of linear interpolation, C = m + w — to 1e-5 of
+    /// U₀ (measured 2.7e-6, the single-precision diagonal; the wave itself decays to 0.92 U₀);
+    /// the upwind scheme at the same step is refused by the case validation.
+    #[test]
+    fn semi_lagrangian_momentum_advection_matches_its_discrete_solution() {
+        let (h, nz, courant, speed) = (1e-4f64, 32usize, 2.3f64, 1.0f64);
+        let dt = courant * h / speed;
+        let text = format!(
+            "title = \"shear wave\"\n[domain]\nsize = [{lx:e}, {h:e}, {lz:e}]\ncell = {h:e}\nsubstrate_top = {lz:e}\n\
+             [boundaries]\nx_min = \"periodic\"\nx_max = \"periodic\"\nz_min = \"periodic\"\nz_max = \"periodic\"\n\
+             [time]\nend = 1.0\nmax_dt = {dt:e}\nmax_courant = 3.0\nmax_gas_courant = 3.0\n\
+             [materials.metal]\ndensity = 1000.0\nviscosity = 1e-30\nsurface_tension = 0.0\n\
+             [flow]\nmomentum_advection = \"semi-lagrangian\"\n\
+             [physics]\nthermal = false\nflow = true\ngravity = [0.0, 0.0, 0.0]\n[output]\nfields = false\nplots = false\n",
+            lx = 4.0 * h,
+            lz = nz as f64 * h
+        );
+        let mut sim = Simulation::new(crate::case::load_str(&text, "shear wave").unwrap());
+        let g = sim.setup.grid.clone();
+        let kappa = 2.0 * std::f64::consts::PI / (nz as f64 * h);
+        let u0 = 1e-3;
+        for k in 0..nz {
+            for i in 0..g.n[0] {
+                let c = g.idx(i, 0, k);
+                sim.state.velocity[0][c] = u0 * (kappa * (k as f64 + 0.5) * h).sin();
+            }
+        }
+        for k in 0..=nz {
+            for i in 0..g.n[0] {
+                sim.state.velocity[2][g.idx(i, 0, k)] = speed;
+            }
+        }
+        for a in [0, 2] {
+            g.fill_periodic_halos(&mut sim.state.velocity[a]);
+            g.copy_periodic_faces(&mut sim.state.velocity[a], a);
+        }
+        let area = h * h;
+        for a in 0..3 {
+            let v = sim.state.velocity[a].clone();
+            for (f, u) in sim.state.flux[a].iter_mut().zip(&v) {
+                *f = u * area;
+            }
+        }
+        sim.restart_phases();
+        let steps = 20;
+        // after 20 steps the factor has taken the wave to |G|^20 ≈ 0.92
+        for _ in 0..steps {
+            sim.advance(dt).expect("an isothermal step");
+        }
+        // exact discrete solution
+        let (m, w) = (courant.floor(), courant - courant.floor());
+        let (re, im) = ((1.0 - w) + w * (kappa * h).cos(), -w * (kappa * h).sin());
+        let gain = (re * re + im * im).sqrt().powi(steps);
+        let phase = steps as f64 * (im.atan2(re) - kappa * m * h);
+        let mut worst: f64 = 0.0;
+        for k in 0..nz {
+            let exact = u0 * gain * (kappa * (k as f64 + 0.5) * h + phase).sin();
+            worst = worst.max((sim.state.velocity[0][g.idx(1, 0, k)] - exact).abs());
+        }
+        assert!(gain < 0.95 && gain > 0.1, "the factor tests damping as well: {gain}");
+        // (the predictor's diagonal is held in single precision: 6e-8 per step)
+        assert!(worst < 1e-5 * u0, "largest deviation {worst:e} of U0 = {u0:e} (gain {gain})");
+        // upwind momentum advection at Courant above 1 is refused
+        let upwind = text.replace("momentum_advection = \"semi-lagrangian\"", "momentum_advection = \"upwind\"");
+        let err = crate::case::load_str(&upwind, "upwind").expect_err("refused").to_string();
+        assert!(err.contains("time.max_gas_courant") && err.contains("semi-lagrangian"), "{err}");
     }
 
     #[test]

@@ -220,16 +220,43 @@ impl Simulation {
                 .transfer
                 .iter()
                 .map(|&(c, removed, added)| {
-                    let e_vapor = if ev.vapor_gain[c] > 0.0 { ev.vapor_energy[c] * ev.params.vapor_density / ev.vapor_gain[c] } else { 0.0 };
+                    let e_vapor =
+                        if ev.vapor_gain[c] > 0.0 { ev.vapor_energy[c] * ev.params.vapor_density / ev.vapor_gain[c] } else { 0.0 };
                     (c, removed, added, e_vapor)
                 })
                 .collect(),
             None => Vec::new(),
         };
-        let (out, evaporation) =
-            self.thermal.advect(&phases, &s.flux, faces, (&start.metal, &start.vapor), &transfer, dt, t_in, &mut s.temperature, &mut s.enthalpy);
+        let (out, evaporation) = self.thermal.advect(
+            &phases,
+            &s.flux,
+            faces,
+            (&start.metal, &start.vapor),
+            &transfer,
+            dt,
+            t_in,
+            &mut s.temperature,
+            &mut s.enthalpy,
+        );
         s.budget.advected_out += self.comm.sum(out);
         s.budget.evaporation += self.comm.sum(evaporation);
+        if std::env::var_os("KEYHOLE_DEBUG").is_some() {
+            let g = &self.setup.grid;
+            for k in 0..g.n[2] {
+                for j in 0..g.n[1] {
+                    for c in g.row(j, k) {
+                        let t = s.temperature[c];
+                        if !(t > 0.0) {
+                            let tr = transfer.iter().find(|e| e.0 == c);
+                            eprintln!(
+                                "debug: after energy advection T = {t} at {:?}: metal {} (start {}), vapour {} (start {}), E {}, transfer {tr:?}",
+                                g.position(c), s.metal[c], start.metal[c], s.vapor[c], start.vapor[c], s.enthalpy[c]
+                            );
+                        }
+                    }
+                }
+            }
+        }
         self.comm.exchange_halos(&self.setup.grid, &mut s.temperature);
         self.thermal.update_interface(&s.metal);
         self.timers.add("energy advection", clock);

@@ -295,6 +295,9 @@ pub struct ThermalSolver {
     /// Enthalpy per volume with which metal, vapour and gas leave each cell in the
     /// advection, J/m³ (allocated on first use).
     leaving_energy: Option<[Vec<f64>; 3]>,
+    /// Vapour fraction formed in each cell by the step's evaporation and its enthalpy per
+    /// volume, J/m³ (allocated on first use, nonzero only on the transfer cells).
+    vapor_formed: Option<[Vec<f64>; 2]>,
     fixed: Vec<FixedFace>,
     mg: Multigrid,
     pcg: Pcg,
@@ -343,6 +346,7 @@ impl ThermalSolver {
             conductivity: grid.zeros(),
             surface: Vec::new(),
             energy_flux: None,
+            vapor_formed: None,
             leaving_energy: None,
             fixed,
             mg: Multigrid::new(&solver_grid, MultigridParams::default()),
@@ -433,6 +437,14 @@ impl ThermalSolver {
         let s = g.stride();
         let energy_flux = self.energy_flux.get_or_insert_with(|| [g.zeros(), g.zeros(), g.zeros()]);
         let leaving = self.leaving_energy.get_or_insert_with(|| [g.zeros(), g.zeros(), g.zeros()]);
+        // the vapour formed in the step can leave within it: it counts as content, with
+        // its own enthalpy (a source cell lets out more than it held at the start)
+        let formed = self.vapor_formed.get_or_insert_with(|| [g.zeros(), g.zeros()]);
+        for &(c, _, added, e_vapor) in transfer {
+            formed[0][c] = added;
+            formed[1][c] = e_vapor;
+        }
+        let formed = &*formed;
         let t_ro: &[f64] = temperature;
         let tables = [phases.metal_table, phases.vapor_table, phases.gas_table];
         // Volume of phase p (metal, vapour, gas) through face (a, f) in the step, m³ along +axis.
@@ -458,7 +470,7 @@ impl ThermalSolver {
         let leaving_value = |c: usize, ijk: [usize; 3], p: usize, upstream: &dyn Fn(usize, f64) -> f64| -> (f64, bool) {
             let held = match p {
                 0 => before.0[c],
-                1 => before.1[c],
+                1 => before.1[c] + formed[0][c],
                 _ => 1.0 - before.0[c] - before.1[c],
             };
             // volumes out and in (low face: positive enters from below; high face: positive
@@ -472,7 +484,13 @@ impl ThermalSolver {
             if out == 0.0 {
                 return (0.0, false); // nothing of phase p leaves c: the value is never read
             }
-            let own = tables[p].energy(t_ro[c]);
+            let own = if p == 1 && formed[0][c] > 0.0 {
+                // what the cell held at its temperature and what formed at the source's
+                let start = before.1[c].max(0.0);
+                (start * tables[1].energy(t_ro[c]) + formed[0][c] * formed[1][c]) / (start + formed[0][c])
+            } else {
+                tables[p].energy(t_ro[c])
+            };
             let content = held.max(0.0) * vol;
             if out <= content || inflow == 0.0 {
                 return (own, false);
@@ -635,6 +653,12 @@ impl ThermalSolver {
             enthalpy[c] += actual - read_as_bounding;
             temperature[c] = phases.temperature(c, enthalpy[c], temperature[c]);
             evaporation += (removed * e_metal - added * e_vapor) * vol;
+        }
+        if let Some(f) = self.vapor_formed.as_mut() {
+            for &(c, ..) in transfer {
+                f[0][c] = 0.0;
+                f[1][c] = 0.0;
+            }
         }
         g.fill_zero_gradient_halos(temperature);
         (out_of_domain, evaporation)

@@ -382,11 +382,11 @@ fn verification_evaporation_flat() {
 #[test]
 fn evaporation_in_a_closed_box_is_refused() {
     let text = keyhole::validate::cases::evaporation_flat_case().replace("z_max = \"outflow\"\n", "");
-    let err = keyhole::case::load_str(&text, "closed").err().expect("a closed box with evaporation is refused");
+    let err = keyhole::case::load_str(&text, "closed").expect_err("a closed box with evaporation is refused");
     let msg = err.to_string();
     assert!(msg.contains("physics.evaporation") && msg.contains("outflow"), "{msg}");
     let text = keyhole::validate::cases::evaporation_flat_case().replace("flow = true\n", "");
-    let msg = keyhole::case::load_str(&text, "no flow").err().expect("evaporation without flow is refused").to_string();
+    let msg = keyhole::case::load_str(&text, "no flow").expect_err("evaporation without flow is refused").to_string();
     assert!(msg.contains("physics.flow = true"), "{msg}");
 }
 

@@ -75,6 +75,13 @@ pub fn load(path: &Path) -> Result<Setup, CaseError> {
     validate_in(case, Some(&text), Some(path.parent().unwrap_or(Path::new("."))))
 }
 
+/// Parses and validates case-file text whose files are relative to `dir`; `origin` names
+/// it in messages.
+pub fn load_str_in(text: &str, origin: &str, dir: &Path) -> Result<Setup, CaseError> {
+    let case = parse(text, origin)?;
+    validate_in(case, Some(text), Some(dir))
+}
+
 /// Parses and validates case-file text; `origin` names it in messages.
 pub fn load_str(text: &str, origin: &str) -> Result<Setup, CaseError> {
     let case = parse(text, origin)?;

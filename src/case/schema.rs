@@ -164,6 +164,10 @@ pub struct Time {
     /// Largest cell Courant number of a step (advective limit).
     #[serde(default = "default_max_courant")]
     pub max_courant: f64,
+    /// Largest Courant number of cells without metal (the vapour and gas), default
+    /// max_courant; above 1 it needs flow.momentum_advection = "semi-lagrangian".
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_gas_courant: Option<f64>,
     /// DEM time step, s (default: max_dt / 10; each step runs whole DEM sub-steps).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dem_dt: Option<f64>,
@@ -612,6 +616,10 @@ pub struct RegionSpec {
 pub struct Flow {
     #[serde(default)]
     pub prescribed: PrescribedKind,
+    /// Momentum advection of the Navier–Stokes solver: first-order upwind (explicit,
+    /// Courant ≤ 1) or semi-Lagrangian (first order, stable at any Courant number).
+    #[serde(default)]
+    pub momentum_advection: MomentumAdvection,
     /// Period of the time-reversing vortices, or of one revolution, s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub period: Option<f64>,
@@ -624,6 +632,15 @@ pub struct Flow {
     /// Axis of "rotation": "x", "y" or "z".
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub axis: Option<String>,
+}
+
+/// `flow.momentum_advection`.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum MomentumAdvection {
+    #[default]
+    Upwind,
+    SemiLagrangian,
 }
 
 /// The prescribed field.

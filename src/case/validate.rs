@@ -197,7 +197,11 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
     }
     if ph.evaporation {
         if !(ph.thermal && ph.flow) {
-            cx.fail(&["physics", "evaporation"], "true", "needs physics.thermal = true and physics.flow = true (the vapour forms from the metal's temperature and flows away)");
+            cx.fail(
+                &["physics", "evaporation"],
+                "true",
+                "needs physics.thermal = true and physics.flow = true (the vapour forms from the metal's temperature and flows away)",
+            );
         }
         if ph.flow && !case.boundaries.kinds().contains(&Some(FaceKind::Outflow)) {
             cx.fail(
@@ -376,7 +380,11 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
                 ("molar_mass", m.molar_mass, "kg/mol"),
             ] {
                 if value <= 0.0 {
-                    cx.fail(&["materials", "metal", key], value, format!("must be > 0 {unit} for physics.evaporative_cooling and physics.evaporation"));
+                    cx.fail(
+                        &["materials", "metal", key],
+                        value,
+                        format!("must be > 0 {unit} for physics.evaporative_cooling and physics.evaporation"),
+                    );
                 }
             }
         }
@@ -566,6 +574,18 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
         }
     }
     cx.range(&["time", "max_courant"], case.time.max_courant, "(Courant number)", Open(0.0), Closed(10.0));
+    if let Some(gas) = case.time.max_gas_courant {
+        if cx.range(&["time", "max_gas_courant"], gas, "(Courant number)", Open(0.0), Closed(10.0))
+            && gas > 1.0
+            && case.flow.momentum_advection != MomentumAdvection::SemiLagrangian
+        {
+            cx.fail(
+                &["time", "max_gas_courant"],
+                gas,
+                "above 1 needs flow.momentum_advection = \"semi-lagrangian\" (the upwind momentum advection is explicit and unstable beyond Courant 1)",
+            );
+        }
+    }
     let scheme = match case.vof.scheme {
         SchemeChoice::Auto => Scheme::Auto,
         SchemeChoice::Isoadvector => Scheme::IsoAdvector,

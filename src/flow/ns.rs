@@ -26,6 +26,10 @@ use crate::grid::{Grid, SharedMut, SharedMut32};
 use crate::linalg::{Multigrid, MultigridParams, Pcg, SolveStats, Stencil7, Tolerance};
 use rayon::prelude::*;
 
+/// Cells with more metal than this count as metal cells for the step's Courant limit
+/// (`max_courant`); VOF crumbs carried by the vapour do not.
+pub const METAL_CELL: f64 = 1e-3;
+
 /// Constant phase properties of an isothermal flow (SI).
 #[derive(Clone, Copy, Debug)]
 pub struct FluidProperties {
@@ -50,6 +54,9 @@ pub struct FlowParams {
     pub viscous_tolerance: f64,
     /// Most CG iterations per solve.
     pub max_iterations: usize,
+    /// Semi-Lagrangian momentum advection (stable at any Courant number) in place of the
+    /// explicit first-order upwind.
+    pub semi_lagrangian: bool,
 }
 
 /// Outcome of one flow step.
@@ -365,24 +372,30 @@ impl FlowSolver {
         }
     }
 
-    /// Largest stable step: advective (Courant `max_courant`) and capillary limits, s.
-    pub fn step_limit(&self, velocity: &[Vec<f64>; 3], max_courant: f64) -> f64 {
+    /// Largest stable step: advective (Courant `max_courant` in cells that hold metal,
+    /// `max_gas_courant` in the others) and capillary limits, s.
+    pub fn step_limit(&self, velocity: &[Vec<f64>; 3], metal: &[f64], max_courant: f64, max_gas_courant: f64) -> f64 {
         let h = self.grid.cell;
         let s = self.grid.stride();
-        let courant_rate = self.grid.max_planes(|k| {
-            let mut m: f64 = 0.0;
+        let (metal_rate, gas_rate) = self.grid.max_planes_pair(|k| {
+            let (mut m, mut gm): (f64, f64) = (0.0, 0.0);
             for j in 0..self.grid.n[1] {
                 for c in self.grid.row(j, k) {
                     let mut out = 0.0;
                     for a in 0..3 {
                         out += (-velocity[a][c]).max(0.0) + velocity[a][c + s[a]].max(0.0);
                     }
-                    m = m.max(out / h);
+                    if metal[c] > METAL_CELL {
+                        m = m.max(out / h);
+                    } else {
+                        gm = gm.max(out / h);
+                    }
                 }
             }
-            m
+            (m, gm)
         });
-        let adv = if courant_rate > 0.0 { max_courant / courant_rate } else { f64::INFINITY };
+        let limit = |rate: f64, courant: f64| if rate > 0.0 { courant / rate } else { f64::INFINITY };
+        let adv = limit(metal_rate, max_courant).min(limit(gas_rate, max_gas_courant));
         let sigma = self.sigma_max();
         let cap = if sigma > 0.0 {
             ((self.props.density[0] + self.props.density[1]) * h.powi(3) / (4.0 * std::f64::consts::PI * sigma)).sqrt()
@@ -408,6 +421,19 @@ impl FlowSolver {
         self.add_evaporation_forces();
         self.pressure_operator(dt);
         report.seconds[0] = clock.elapsed().as_secs_f64();
+        if std::env::var_os("KEYHOLE_DEBUG").is_some() {
+            let bad = |v: &[f64]| v.iter().position(|x| !x.is_finite());
+            for a in 0..3 {
+                if let Some(c) = bad(&self.force[a]) {
+                    eprintln!("debug: face force {a} non-finite at {:?}", self.grid.position(c));
+                }
+            }
+            for (name, f) in [("rho", &self.rho), ("mu", &self.mu), ("darcy", &self.darcy)] {
+                if let Some(c) = bad(f) {
+                    eprintln!("debug: {name} non-finite at {c}");
+                }
+            }
+        }
         let clock = std::time::Instant::now();
         for a in 0..3 {
             report.viscous[a] = self.predict(comm, a, velocity, dt);
@@ -518,6 +544,52 @@ impl FlowSolver {
         sign * velocity[a][self.grid.idx_signed(q[0], q[1], q[2])]
     }
 
+    /// Semi-Lagrangian advection of component `a` at its face `q` between cells `l` and
+    /// `r`: uⁿ_a at the departure point x_f − Δt uⁿ(x_f), trilinear on the a-face lattice
+    /// (boundary ghosts as [`FlowSolver::face_value`] gives them), m/s. The face's velocity
+    /// vector takes the other components as the mean of the four faces around it.
+    fn departure_value(&self, vel: &[Vec<f64>; 3], a: usize, q: [isize; 3], l: usize, r: usize, dt: f64) -> f64 {
+        let g = &self.grid;
+        let (n, s, h) = (g.n, g.stride(), g.cell);
+        let mut base = q;
+        let mut w = [0.0; 3];
+        for b in 0..3 {
+            if n[b] == 1 && g.periodic[b] {
+                continue;
+            }
+            let ub = if b == a {
+                vel[a][r]
+            } else {
+                let sb = s[b];
+                0.25 * (vel[b][l] + vel[b][r] + vel[b][l + sb] + vel[b][r + sb])
+            };
+            let mut x = q[b] as f64 - ub * dt / h;
+            if !g.periodic[b] {
+                x = x.clamp(-1.0, n[b] as f64 + 1.0);
+            }
+            let f = x.floor();
+            base[b] = f as isize;
+            w[b] = x - f;
+        }
+        let mut value = 0.0;
+        for corner in 0..8usize {
+            let mut at = base;
+            let mut weight = 1.0;
+            for b in 0..3 {
+                if (corner >> b) & 1 == 1 {
+                    weight *= w[b];
+                    at[b] += 1;
+                } else {
+                    weight *= 1.0 - w[b];
+                }
+            }
+            if weight != 0.0 {
+                value += weight * self.face_value(vel, a, at);
+            }
+        }
+        value
+    }
+
     /// Momentum predictor of component `a`: implicit viscosity, explicit advection,
     /// gravity and surface tension.
     fn predict(&mut self, comm: &dyn Communicator, a: usize, velocity: &mut [Vec<f64>; 3], dt: f64) -> SolveStats {
@@ -602,9 +674,14 @@ impl FlowSolver {
                             // SAFETY: entry c belongs to plane kk, written by this task only.
                             unsafe { *arr.at(c) = (mu_lo * h) as f32 };
                         }
+                        let carried = if this.params.semi_lagrangian {
+                            this.departure_value(vel, a, [f[0] as isize, f[1] as isize, f[2] as isize], l, fc, dt)
+                        } else {
+                            u - dt * adv
+                        };
                         // SAFETY: as below, entry c belongs to this task's plane.
                         unsafe {
-                            *ptr.4.at(c) = rho_f * vol / dt * u - vol * rho_f * adv + vol * this.darcy_target(a, l, r);
+                            *ptr.4.at(c) = rho_f * vol / dt * carried + vol * this.darcy_target(a, l, r);
                             *ptr.5.at(c) = u;
                             *ptr.0.at(c) = diag as f32;
                         }
@@ -644,7 +721,8 @@ impl FlowSolver {
                     // this task only (couplings are stored on the low side of each cell).
                     let mut diag = (rho_f + this.darcy_density(l, r, dt)) * vol / dt;
                     unsafe {
-                        *pr.at(c) = rho_f * vol / dt * u - vol * rho_f * adv + vol * this.darcy_target(a, l, r);
+                        let carried = if this.params.semi_lagrangian { this.departure_value(vel, a, q, l, fc, dt) } else { u - dt * adv };
+                        *pr.at(c) = rho_f * vol / dt * carried + vol * this.darcy_target(a, l, r);
                         *pxx.at(c) = u;
                     }
                     // viscous couplings (Eq. 20: ∇·(μ∇u)) with their boundary treatment

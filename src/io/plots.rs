@@ -340,6 +340,48 @@ pub fn compare_png(
     root.present().map_err(err)
 }
 
+/// The P–V process map of `keyhole sweep`: each point (scan speed m/s, power W, keyhole
+/// depth m) a disc coloured by its depth and labelled in µm.
+pub fn pv_map_png(path: &Path, title: &str, points: &[(f64, f64, f64)]) -> PlotResult {
+    ensure_font();
+    let root = BitMapBackend::new(path, (900, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(err)?;
+    let root = root.titled(title, ("sans-serif", 16)).map_err(err)?;
+    let finite: Vec<&(f64, f64, f64)> = points.iter().filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite()).collect();
+    let (mut v0, mut v1) = finite.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| (a.0.min(p.0), a.1.max(p.0)));
+    let (mut p0, mut p1) = finite.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+    if finite.is_empty() {
+        (v0, v1, p0, p1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    let (pad_v, pad_p) = (0.15 * (v1 - v0).max(0.1 * v1.abs().max(1e-3)), 0.15 * (p1 - p0).max(0.1 * p1.abs().max(1.0)));
+    let (v0, v1, p0, p1) = (v0 - pad_v, v1 + pad_v, p0 - pad_p, p1 + pad_p);
+    let d_max = finite.iter().map(|p| p.2).fold(0.0, f64::max).max(1e-12);
+    let mut chart =
+        ChartBuilder::on(&root).margin(15).x_label_area_size(45).y_label_area_size(60).build_cartesian_2d(v0..v1, p0..p1).map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("scan speed (m/s)")
+        .y_desc("laser power (W)")
+        .x_label_formatter(&tick)
+        .y_label_formatter(&tick)
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(err)?;
+    for &&(v, p, d) in &finite {
+        let colour = colormap(0.15 + 0.8 * d / d_max);
+        chart.draw_series(std::iter::once(Circle::new((v, p), 16, colour.filled()))).map_err(err)?;
+        chart.draw_series(std::iter::once(Circle::new((v, p), 16, BLACK.stroke_width(1)))).map_err(err)?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                format!("{:.0} µm", d * 1e6),
+                (v + 0.035 * (v1 - v0), p + 0.01 * (p1 - p0)),
+                ("sans-serif", 14).into_font().color(&BLACK),
+            )))
+            .map_err(err)?;
+    }
+    root.present().map_err(err)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -504,12 +504,20 @@ fn mirror_periodic_face(grid: &Grid, dv: &mut [f64], face: usize, axis: usize) {
 
 /// Largest cell Courant number Σ_out |φ| Δt / V.
 pub fn courant(grid: &Grid, flux: &[Vec<f64>; 3], dt: f64) -> f64 {
+    courant_where(grid, flux, dt, |_| true)
+}
+
+/// The largest step Courant number Σ_out φΔt/V of the cells where `cell(c)` holds.
+pub fn courant_where(grid: &Grid, flux: &[Vec<f64>; 3], dt: f64, cell: impl Fn(usize) -> bool + Sync) -> f64 {
     let s = grid.stride();
     let vol = grid.cell_volume();
     grid.max_planes(|k| {
         let mut m: f64 = 0.0;
         for j in 0..grid.n[1] {
             for c in grid.row(j, k) {
+                if !cell(c) {
+                    continue;
+                }
                 let mut out = 0.0;
                 for a in 0..3 {
                     out += (-flux[a][c]).max(0.0) + flux[a][c + s[a]].max(0.0);

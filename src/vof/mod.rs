@@ -111,10 +111,18 @@ impl Vof {
     ) -> VofReport {
         self.transfer.clear();
         let courant = isoadvector::courant(grid, flux, dt);
+        // §2.6 step (6): the metal's scheme by its own Courant number, that of the cells
+        // that hold metal (the fast vapour elsewhere, and the crumbs it carries, do not count)
+        let metal_courant = if courant <= 1.0 {
+            courant
+        } else {
+            let held: &[f64] = metal;
+            isoadvector::courant_where(grid, flux, dt, |c| held[c] > crate::flow::ns::METAL_CELL)
+        };
         let geometric = match self.scheme {
             Scheme::IsoAdvector => true,
             Scheme::Mules => false,
-            Scheme::Auto => courant <= 1.0,
+            Scheme::Auto => metal_courant <= 1.0,
         };
         let mut report = VofReport { courant, metal_geometric: geometric, ..Default::default() };
         let mut faces = self.face_volumes.take();
@@ -127,7 +135,7 @@ impl Vof {
                 std::mem::swap(&mut f[0], &mut self.iso.dv);
             }
         } else {
-            let r = self.mules.step(grid, metal, flux, dt, None, faces.as_mut().map(|f| &mut f[0]));
+            let r = self.mules.step(grid, metal, flux, dt, None, faces.as_mut().map(|f| &mut f[0]), &mut []);
             report.metal_clipped = r.clipped_volume;
             report.metal_outflow = r.outflow_volume;
         }
@@ -144,6 +152,7 @@ impl Vof {
             }
             grid.fill_zero_gradient_halos(metal);
         }
+        let mut sources_applied = false;
         // the vapour: only where there is some
         let any_vapor = grid.max(vapor) > 0.0 || !self.transfer.is_empty();
         if any_vapor {
@@ -166,17 +175,26 @@ impl Vof {
                 report.vapor_clipped += mules::restore_bounds(grid, vapor, Some(&self.upper));
                 grid.fill_zero_gradient_halos(vapor);
             } else {
-                let r = self.mules.step(grid, vapor, flux, dt, Some(&self.upper), faces.as_mut().map(|f| &mut f[1]));
+                // the vapour formed enters within the sub-steps (Eq. 18's source)
+                let mut sources: Vec<(usize, f64, f64)> = self.transfer.iter().map(|&(c, _, added)| (c, added / dt, 0.0)).collect();
+                let r = self.mules.step(grid, vapor, flux, dt, Some(&self.upper), faces.as_mut().map(|f| &mut f[1]), &mut sources);
                 report.vapor_clipped = r.clipped_volume;
                 report.vapor_outflow = r.outflow_volume;
+                for (entry, &(_, rate, added)) in self.transfer.iter_mut().zip(&sources) {
+                    report.vapor_clipped += rate * dt - added;
+                    report.vapor_formed += added * grid.cell_volume();
+                    entry.2 = added;
+                }
+                sources_applied = true;
             }
         } else if let (Some(f), false) = (faces.as_mut(), self.vapor_faces_zero) {
             for a in &mut f[1] {
                 a.iter_mut().for_each(|v| *v = 0.0);
             }
         }
-        // the vapour formed (Eq. 18, ṁ₂/ρ₂), within the space the metal leaves
-        if !self.transfer.is_empty() {
+        // the vapour formed (Eq. 18, ṁ₂/ρ₂), within the space the metal leaves (MULES
+        // adds it within its sub-steps)
+        if !self.transfer.is_empty() && !sources_applied {
             for entry in &mut self.transfer {
                 let c = entry.0;
                 let room = (1.0 - metal[c] - vapor[c]).max(0.0);

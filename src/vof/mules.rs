@@ -51,6 +51,7 @@ impl Mules {
         dt: f64,
         upper: Option<&[f64]>,
         mut face_volumes: Option<&mut [Vec<f64>; 3]>,
+        sources: &mut [(usize, f64, f64)],
     ) -> MulesReport {
         let co = super::isoadvector::courant(grid, flux, dt);
         let subs = ((co / SUB_COURANT).ceil() as usize).max(1);
@@ -66,6 +67,14 @@ impl Mules {
             let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper, face_volumes.as_deref_mut());
             report.clipped_volume += clipped;
             report.outflow_volume += outflow;
+            // volume sources (cell, rate (1/s), added so far): a share each sub-step, so that
+            // what the divergent fluxes carry away is there to carry (within the cap)
+            for (c, rate, added) in sources.iter_mut() {
+                let room = (upper.map_or(1.0, |u| u[*c]) - alpha[*c]).max(0.0);
+                let share = (*rate * tau).min(room);
+                alpha[*c] += share;
+                *added += share;
+            }
         }
         grid.fill_zero_gradient_halos(alpha);
         report
