@@ -844,6 +844,57 @@ mod tests {
         assert!(err.contains("time.max_gas_courant") && err.contains("semi-lagrangian"), "{err}");
     }
 
+    /// The energy advection above Courant 1 (sub-cycled): a uniform 1500 K carried with a
+    /// Ti-6Al-4V sphere through argon at step Courant numbers near 3.4 (MULES for the
+    /// phases) stays uniform and the enthalpy is conserved.
+    #[test]
+    fn energy_advection_above_courant_one_keeps_a_uniform_temperature() {
+        let text = crate::validate::cases::uniform_temperature_case()
+            .replace("max_dt = 1e-5", "max_dt = 4e-5")
+            .replace("max_courant = 0.7", "max_courant = 3.0")
+            .replace("end = 4e-4", "end = 2e-4")
+            .replace("scheme = \"isoadvector\"", "scheme = \"mules\"");
+        let mut sim = Simulation::new(crate::case::load_str(&text, "uniform, Co 3").unwrap());
+        sim.drive(|_| Ok::<(), ()>(()), |_| {}).unwrap();
+        assert!(sim.last_vof.courant > 2.0, "the steps ran at Courant {}", sim.last_vof.courant);
+        let g = &sim.setup.grid;
+        let mut worst: f64 = 0.0;
+        for k in 0..g.n[2] {
+            for j in 0..g.n[1] {
+                for c in g.row(j, k) {
+                    worst = worst.max((sim.state.temperature[c] - 1500.0).abs());
+                }
+            }
+        }
+        assert!(worst < 1e-6, "largest |T − 1500 K| = {worst:e}");
+        // a closed periodic box without sources: the enthalpy is conserved
+        let drift = (sim.state.total_enthalpy(g) - sim.state.budget.initial) / sim.state.budget.initial;
+        assert!(drift.abs() < 1e-12, "enthalpy drift {drift:e}");
+    }
+
+    /// The sub-cycled energy advection at Courant 2.5 (three sub-steps of Courant 5/6): a
+    /// slab carried through a periodic bar keeps its energy and centroid exactly, and its
+    /// variance grows as 2(D + D_num)t with the sub-step's upwind diffusivity
+    /// D_num = u Δx (1 − Co/3)/2 (one transport at Courant 2.5 would be anti-diffusive).
+    #[test]
+    fn sub_cycled_energy_advection_moves_a_slab_as_its_sub_steps_predict() {
+        let speed = 2.5;
+        let text = crate::validate::cases::advection_diffusion_case(speed)
+            .replace("max_courant = 1.0", "max_courant = 3.0")
+            .replace("scheme = \"isoadvector\"", "scheme = \"mules\"");
+        let mut sim = Simulation::new(crate::case::load_str(&text, "slab, Co 2.5").unwrap());
+        sim.drive(|_| Ok::<(), ()>(()), |_| {}).unwrap();
+        let (t, h) = (sim.state.time, sim.setup.grid.cell);
+        let x0 = 1.2e-4;
+        let (m0, centroid, variance) = crate::validate::cases::slab_moments(&sim, x0 + speed * t);
+        assert!((m0 / 4000.0 - 1.0).abs() < 1e-12, "{m0}");
+        assert!(((centroid - x0) / (speed * t) - 1.0).abs() < 1e-9, "{centroid}");
+        let courant = speed * 1e-6 / h;
+        let d_num = speed * h * (1.0 - courant / 3.0) / 2.0;
+        let expected = ((40e-6f64).powi(2) - h * h) / 12.0 + 2.0 * (1e-6 + d_num) * t;
+        assert!((variance / expected - 1.0).abs() < 1e-6, "variance {variance:e}, expected {expected:e}");
+    }
+
     #[test]
     fn a_grain_with_a_non_finite_velocity_stops_the_run() {
         let text = crate::case::demo::DEMO_CASE.to_string()

@@ -419,8 +419,60 @@ impl ThermalSolver {
     /// the gas they displace or let in moved with the face fluxes, whose divergence carries
     /// the transfer. Returns the energy out through open faces and the enthalpy the
     /// evaporated metal had beyond that of the vapour formed, J (local).
+    ///
+    /// Above a step Courant number of 1 (the vapour of a keyhole with
+    /// `time.max_gas_courant` > 1) the transport is sub-cycled: n = ⌈Co⌉ sub-steps, each with
+    /// 1/n of every face volume and of the transfer, between fractions interpolated linearly
+    /// from the step's start to its end — which is exactly what 1/n of the face volumes does
+    /// to them, so each sub-step is the Courant ≤ 1 transport above.
     #[allow(clippy::too_many_arguments)]
     pub fn advect(
+        &mut self,
+        phases: &Phases,
+        flux: &[Vec<f64>; 3],
+        face_volumes: &[[Vec<f64>; 3]; 2],
+        before: (&[f64], &[f64]),
+        transfer: &[(usize, f64, f64, f64)],
+        dt: f64,
+        inflow_temperature: f64,
+        temperature: &mut [f64],
+        enthalpy: &mut [f64],
+    ) -> (f64, f64) {
+        let g = self.grid.clone();
+        let courant = crate::vof::isoadvector::courant(&g, flux, dt);
+        let subs = courant.ceil().max(1.0) as usize;
+        if subs == 1 {
+            return self.advect_once(phases, flux, face_volumes, before, transfer, dt, inflow_temperature, temperature, enthalpy);
+        }
+        let lerp = |a: &[f64], b: &[f64], w: f64, out: &mut Vec<f64>| {
+            out.clear();
+            out.extend(a.iter().zip(b).map(|(x, y)| x + w * (y - x)));
+        };
+        let scaled = |f: &[Vec<f64>; 3]| -> [Vec<f64>; 3] { [0, 1, 2].map(|a| f[a].iter().map(|v| v / subs as f64).collect()) };
+        let faces = [scaled(&face_volumes[0]), scaled(&face_volumes[1])];
+        let part: Vec<(usize, f64, f64, f64)> = transfer.iter().map(|&(c, r, a, e)| (c, r / subs as f64, a / subs as f64, e)).collect();
+        let (mut m0, mut v0, mut m1, mut v1, mut gas) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut out, mut evaporation) = (0.0, 0.0);
+        for m in 0..subs {
+            let (w0, w1) = (m as f64 / subs as f64, (m + 1) as f64 / subs as f64);
+            lerp(before.0, phases.metal, w0, &mut m0);
+            lerp(before.1, phases.vapor, w0, &mut v0);
+            lerp(before.0, phases.metal, w1, &mut m1);
+            lerp(before.1, phases.vapor, w1, &mut v1);
+            gas.clear();
+            gas.extend(m1.iter().zip(&v1).map(|(a, b)| 1.0 - a - b));
+            let sub = Phases { metal: &m1, gas: &gas, vapor: &v1, ..*phases };
+            let (o, e) =
+                self.advect_once(&sub, flux, &faces, (&m0, &v0), &part, dt / subs as f64, inflow_temperature, temperature, enthalpy);
+            out += o;
+            evaporation += e;
+        }
+        (out, evaporation)
+    }
+
+    /// One transport of [`ThermalSolver::advect`] at a step Courant number of at most 1.
+    #[allow(clippy::too_many_arguments)]
+    fn advect_once(
         &mut self,
         phases: &Phases,
         flux: &[Vec<f64>; 3],

@@ -785,7 +785,7 @@ plots = false
 
 /// (Σ θ, centroid, variance) along x of the excess temperature θ = T − 300 K of a 1D bar,
 /// the periodic image chosen around `near` (m).
-fn slab_moments(sim: &Simulation, near: f64) -> (f64, f64, f64) {
+pub fn slab_moments(sim: &Simulation, near: f64) -> (f64, f64, f64) {
     let g = &sim.setup.grid;
     let len = g.n[0] as f64 * g.cell;
     let (mut m0, mut m1, mut m2) = (0.0, 0.0, 0.0);
