@@ -284,6 +284,9 @@ pub struct Simulation {
     pub dem: Option<DemState>,
     /// Evaporation (Eqs. 2–6, 19), when `physics.evaporation` is on.
     pub evaporation: Option<crate::evaporation::Evaporation>,
+    /// Laser heat plus viscous dissipation, W/m³ (the energy equation's source when the
+    /// dissipation is on; empty otherwise).
+    pub(crate) heat_source: Vec<f64>,
     /// Tests: the next this-many checks of a completed step fail (to exercise the undo).
     #[cfg(test)]
     pub(crate) failing_checks: usize,
@@ -402,7 +405,9 @@ impl Simulation {
             // the energy moves with each phase's face volumes
             vof.track_face_volumes(&g);
         }
+        let heat_source = if c.physics.flow && c.physics.thermal && c.physics.viscous_dissipation { g.zeros() } else { Vec::new() };
         Simulation {
+            heat_source,
             #[cfg(test)]
             failing_checks: 0,
             moving_before,

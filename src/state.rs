@@ -34,6 +34,8 @@ pub struct EnergyBudget {
     pub boundary_inflow: f64,
     /// Enthalpy carried out by the flow through open (outflow) faces, net, J.
     pub advected_out: f64,
+    /// Viscous dissipation turned into heat (Eq. 24, third term), J.
+    pub dissipation: f64,
     /// Enthalpy the evaporated metal had beyond that of the vapour it formed (Eq. 4 in the
     /// enthalpy form; the latent heat L_v is the evaporative cooling in `surface_loss`), J.
     pub evaporation: f64,
@@ -46,11 +48,11 @@ impl EnergyBudget {
         self.surface_loss - self.boundary_inflow + self.advected_out + self.evaporation
     }
 
-    /// (absorbed − stored − lost) / absorbed, with `stored` the enthalpy gained since t = 0
+    /// (absorbed + dissipated − stored − lost) / absorbed, with `stored` the enthalpy gained since t = 0
     /// (J). Without laser energy the denominator is the larger of |stored| and |lost|.
     pub fn error(&self, enthalpy_now: f64) -> f64 {
         let stored = enthalpy_now - self.initial;
-        let residual = self.absorbed - stored - self.lost();
+        let residual = self.absorbed + self.dissipation - stored - self.lost();
         let scale = if self.absorbed > 0.0 { self.absorbed } else { stored.abs().max(self.lost().abs()) };
         if scale > 0.0 {
             residual / scale

@@ -52,15 +52,29 @@ impl Simulation {
             LaserPower::default()
         };
 
-        // (5) Energy equation (Eq. 24): conduction, fusion, convection, radiation.
+        // (5) Energy equation (Eq. 24): conduction, fusion, convection, radiation,
+        // evaporative cooling, and the viscous dissipation of the velocity at the step start.
         let clock = Instant::now();
-        let thermal = if !thermal_on {
+        let mut dissipated = 0.0;
+        let mut thermal = if !thermal_on {
             crate::thermal::ThermalReport { converged: true, ..Default::default() }
         } else {
             let s = &mut self.state;
+            let source = match (&self.flow, self.heat_source.is_empty()) {
+                (Some(flow), false) => {
+                    dissipated = self.comm.sum(flow.dissipation(&s.velocity, &mut self.heat_source));
+                    for (q, l) in self.heat_source.iter_mut().zip(&s.laser_heat) {
+                        *q += l;
+                    }
+                    &self.heat_source
+                }
+                _ => &s.laser_heat,
+            };
             let phases = self.tables.phases(&s.metal, &s.gas, &s.vapor);
-            self.thermal.step(self.comm.as_ref(), &phases, &s.laser_heat, dt, &self.e_before, &mut s.temperature, &mut s.enthalpy)
+            self.thermal.step(self.comm.as_ref(), &phases, source, dt, &self.e_before, &mut s.temperature, &mut s.enthalpy)
         };
+        // what the energy equation received beyond the laser is the dissipation
+        thermal.flows.absorbed -= dissipated;
         self.timers.add("energy", clock);
         if !thermal.converged {
             if std::env::var_os("KEYHOLE_DEBUG").is_some() {
@@ -171,6 +185,7 @@ impl Simulation {
         let b = &mut self.state.budget;
         b.incident += laser.incident * dt;
         b.absorbed += thermal.flows.absorbed * dt;
+        b.dissipation += dissipated * dt;
         b.surface_loss += thermal.flows.surface_loss * dt;
         b.boundary_inflow += thermal.flows.boundary_inflow * dt;
         let linear_iterations: usize = thermal.solves.iter().map(|s| s.iterations).sum();

@@ -520,6 +520,9 @@ pub struct Physics {
     /// Buoyancy of the metal through ρ(T) (Boussinesq), with flow and thermal.
     #[serde(default = "yes")]
     pub buoyancy: bool,
+    /// Viscous dissipation μ (∇u + ∇uᵀ) : ∇u (Eq. 24, third term), with flow and thermal.
+    #[serde(default = "yes")]
+    pub viscous_dissipation: bool,
     /// Evaporative cooling of the metal surface (Eq. 24, seventh term).
     #[serde(default)]
     pub evaporative_cooling: bool,
@@ -550,6 +553,7 @@ impl Default for Physics {
             recoil: true,
             buoyancy: true,
             evaporative_cooling: false,
+            viscous_dissipation: true,
             knudsen_layer: true,
             gravity: default_gravity(),
         }

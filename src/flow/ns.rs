@@ -273,6 +273,67 @@ impl FlowSolver {
         }
     }
 
+    /// Viscous dissipation μ (∇u + ∇uᵀ) : ∇u of each cell (Eq. 24, third term), W/m³, into
+    /// `out`, from the face velocities (m/s) and the cells' viscosities of the last step:
+    /// normal strain rates across each cell exactly, shear rates by central differences of
+    /// the cell-centred velocities (one-sided at non-periodic sides). Returns ∫Φ dV, W.
+    pub fn dissipation(&self, velocity: &[Vec<f64>; 3], out: &mut [f64]) -> f64 {
+        let g = &self.grid;
+        let (n, s, h) = (g.n, g.stride(), g.cell);
+        let centre = |a: usize, c: usize| 0.5 * (velocity[a][c] + velocity[a][c + s[a]]);
+        let ptr = SharedMut(out.as_mut_ptr());
+        let mu = &self.mu;
+        let total: f64 = (0..n[2])
+            .into_par_iter()
+            .map(|k| {
+                let mut sum = 0.0;
+                for j in 0..n[1] {
+                    for i in 0..n[0] {
+                        let ijk = [i, j, k];
+                        let c = g.idx(i, j, k);
+                        // ∂u_a/∂x_b
+                        let mut grad = [[0.0; 3]; 3];
+                        for a in 0..3 {
+                            for b in 0..3 {
+                                if n[b] == 1 {
+                                    continue;
+                                }
+                                grad[a][b] = if a == b {
+                                    (velocity[a][c + s[a]] - velocity[a][c]) / h
+                                } else {
+                                    let lo_in = ijk[b] > 0 || g.periodic[b];
+                                    let hi_in = ijk[b] + 1 < n[b] || g.periodic[b];
+                                    let lo = if ijk[b] > 0 { c - s[b] } else { c + (n[b] - 1) * s[b] };
+                                    let hi = if ijk[b] + 1 < n[b] { c + s[b] } else { c - (n[b] - 1) * s[b] };
+                                    match (lo_in, hi_in) {
+                                        (true, true) => (centre(a, hi) - centre(a, lo)) / (2.0 * h),
+                                        (true, false) => (centre(a, c) - centre(a, lo)) / h,
+                                        (false, true) => (centre(a, hi) - centre(a, c)) / h,
+                                        (false, false) => 0.0,
+                                    }
+                                };
+                            }
+                        }
+                        let mut phi = 0.0;
+                        for a in 0..3 {
+                            phi += 2.0 * grad[a][a] * grad[a][a];
+                            for b in a + 1..3 {
+                                let shear = grad[a][b] + grad[b][a];
+                                phi += shear * shear;
+                            }
+                        }
+                        let value = mu[c] * phi;
+                        // SAFETY: cell c belongs to plane k, written by this task only.
+                        unsafe { *ptr.at(c) = value };
+                        sum += value;
+                    }
+                }
+                sum
+            })
+            .sum();
+        total * g.cell_volume()
+    }
+
     /// The cell densities ρ = Σα_i ρ_i (Eq. 1) of the coming step, kg/m³.
     pub fn density(&self) -> &[f64] {
         &self.rho
@@ -1088,4 +1149,66 @@ fn face_max(g: &Grid, v: &[f64], k: usize) -> f64 {
         }
     }
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Φ of a linear shear u_x = γ z is μγ² in every interior cell, and a solid-body
+    /// rotation dissipates nothing.
+    #[test]
+    fn dissipation_of_a_shear_and_of_a_rotation() {
+        let h = 1e-5;
+        let g = Grid::new([6, 6, 6], h, [0.0; 3], [false; 3], 2);
+        let props = FluidProperties { density: [1000.0; 3], viscosity: [0.01; 3], surface_tension: 0.0 };
+        let params = FlowParams {
+            gravity: [0.0; 3],
+            faces: [FaceKind::Wall; 6],
+            pressure_tolerance: 1e-10,
+            viscous_tolerance: 1e-10,
+            max_iterations: 100,
+            semi_lagrangian: false,
+        };
+        let mut flow = FlowSolver::new(&g, params, props);
+        let ones = g.filled(1.0);
+        flow.update_properties(&ones, &g.zeros(), &g.zeros());
+        let gamma = 1e4;
+        let mut vel = [g.zeros(), g.zeros(), g.zeros()];
+        for k in 0..6 {
+            for j in 0..6 {
+                for i in 0..=6 {
+                    vel[0][g.idx(i, j, k)] = gamma * (k as f64 + 0.5) * h;
+                }
+            }
+        }
+        let mut phi = g.zeros();
+        flow.dissipation(&vel, &mut phi);
+        for k in 1..5 {
+            let v = phi[g.idx(2, 3, k)];
+            assert!((v / (0.01 * gamma * gamma) - 1.0).abs() < 1e-12, "{v}");
+        }
+        // rotation about y: u = −ω (z − z0), w = ω (x − x0)
+        let (omega, c0) = (1e3, 3.0 * h);
+        let mut rot = [g.zeros(), g.zeros(), g.zeros()];
+        // (u on x-faces at x = i h, z = (k + ½) h; w on z-faces at x = (i + ½) h, z = k h)
+        for k in 0..6 {
+            for j in 0..6 {
+                for i in 0..=6 {
+                    rot[0][g.idx(i, j, k)] = -omega * ((k as f64 + 0.5) * h - c0);
+                }
+            }
+        }
+        for k in 0..=6 {
+            for j in 0..6 {
+                for i in 0..6 {
+                    rot[2][g.idx(i, j, k)] = omega * ((i as f64 + 0.5) * h - c0);
+                }
+            }
+        }
+        flow.dissipation(&rot, &mut phi);
+        for k in 1..5 {
+            assert!(phi[g.idx(2, 3, k)].abs() < 1e-9, "{}", phi[g.idx(2, 3, k)]);
+        }
+    }
 }

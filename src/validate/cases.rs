@@ -1309,8 +1309,9 @@ fn evaporative_cooling(_size: Size, _plots: Option<&Path>) -> Result<Outcome, St
 }
 
 /// A 2D Ti-6Al-4V plate (100 × 200 µm, 5 µm cells, periodic in x, metal below 100 µm)
-/// under argon with an open top, everything at 3300 K, no gravity, no losses, evaporation
-/// with the Knudsen-layer equivalent (recoil and its reaction, inner boundary) for 2 µs.
+/// under argon with an open top, everything at 3300 K, no gravity, no losses, no viscous
+/// dissipation (the vapour's expansion would heat it), evaporation with the Knudsen-layer
+/// equivalent (recoil and its reaction, inner boundary) for 2 µs.
 pub fn evaporation_flat_case() -> String {
     r#"title = "evaporation of a flat surface"
 [domain]
@@ -1331,6 +1332,7 @@ flow = true
 convection = false
 radiation = false
 evaporation = true
+viscous_dissipation = false       # the expansion above the surface would heat the vapour
 gravity = [0.0, 0.0, 0.0]
 [output]
 fields = false
