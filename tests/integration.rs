@@ -378,6 +378,14 @@ fn verification_evaporation_flat() {
     assert_case_passes("evaporation-flat");
 }
 
+/// Recoil only: the depression under a hot strip of liquid Ti-6Al-4V sinks as the
+/// pressure-impulse solution p t²/(π ρ a) predicts, within 12 % at 5 µm cells (measured
+/// 5.8 % and 11.3 % at 2 and 3 µs; 0.6 % and 5.4 % at 2.5 µm cells).
+#[test]
+fn verification_recoil_depression() {
+    assert_case_passes("recoil-depression");
+}
+
 /// A case with evaporation needs the flow, the energy equation and an open face.
 #[test]
 fn evaporation_in_a_closed_box_is_refused() {

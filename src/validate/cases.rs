@@ -74,6 +74,12 @@ pub const CASES: &[CaseDef] = &[
         run: recoil_flat,
     },
     CaseDef {
+        name: "recoil-depression",
+        about:
+            "recoil pressure on a hot strip of liquid Ti-6Al-4V: early depression depth against the pressure-impulse solution p t²/(π ρ a)",
+        run: recoil_depression,
+    },
+    CaseDef {
         name: "natural-convection",
         about: "buoyancy: differentially heated square cavity (de Vahl Davis 1983), mean Nusselt number at Ra = 1e3, 1e4",
         run: natural_convection,
@@ -1401,6 +1407,97 @@ fn evaporation_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
         ev.report.inner_boundary_cells,
         ev.report.generated_vapor_cells
     ));
+    Ok(out)
+}
+
+/// A 2D liquid Ti-6Al-4V layer (400 µm wide, 250 µm deep, `cell` m cells, open top) at 2000 K
+/// with a strip |x − 200 µm| < 50 µm at 3500 K from 15 µm below the surface up, σ = 0, no
+/// gravity, conduction negligible (k = 1e-3 W/(m K), so the strip keeps its temperature),
+/// recoil only (no Marangoni, no evaporation, no losses), for 3 µs.
+pub fn recoil_depression_case(cell: f64) -> String {
+    format!(
+        r#"title = "recoil-driven depression under a hot strip"
+[domain]
+size = [4e-4, {cell:e}, 3e-4]
+cell = {cell:e}
+substrate_top = 2.5e-4
+[boundaries]
+z_max = "outflow"
+ambient_temperature = 2000.0
+[time]
+end = 3e-6
+max_dt = {dt:e}
+output_every = 1e-6
+[[initial.region]]
+shape = "box"
+min = [1.5e-4, -1.0, 2.35e-4]
+max = [2.5e-4, 1.0, 2.5e-4]
+phase = "metal"
+temperature = 3500.0
+[[initial.region]]
+shape = "box"
+min = [1.5e-4, -1.0, 2.5e-4]
+max = [2.5e-4, 1.0, 1.0]
+phase = "gas"
+temperature = 3500.0
+[materials.metal]
+base = "Ti6Al4V"
+conductivity = 1e-3
+surface_tension = 0.0
+surface_tension_gradient = 0.0
+[physics]
+flow = true
+convection = false
+radiation = false
+marangoni = false
+buoyancy = false
+viscous_dissipation = false
+gravity = [0.0, 0.0, 0.0]
+[output]
+fields = false
+plots = false
+"#,
+        dt = 4e-3 * cell
+    )
+}
+
+/// The early response of a deep inviscid liquid to a pressure p suddenly applied on a strip
+/// of half-width a (the pressure-impulse problem: φ = −p t/ρ on the strip, 0 on the free
+/// surface elsewhere, Poisson's integral in the half-plane): the surface at the strip's
+/// centre sinks at w = 2 p t/(π ρ a), so the depression depth is d = p t²/(π ρ a) while
+/// d ≪ a and t ≪ a²/ν.
+fn recoil_depression(size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    let name = "recoil-depression";
+    let cell = if size == Size::Ci { 5e-6 } else { 2.5e-6 };
+    let setup = load_str(&recoil_depression_case(cell), name).map_err(|e| format!("{name}: {e}"))?;
+    let mut sim = Simulation::new(setup);
+    let (a, t_hot) = (5e-5, 3500.0);
+    // the depth of the two columns at the strip's centre (the edges, where the pressure
+    // impulse's velocity is singular, sink faster: the deepest column is not the measure)
+    let centre_depth = |s: &Simulation| {
+        let g = &s.setup.grid;
+        let column = |i: usize| 2.5e-4 - (0..g.n[2]).map(|k| s.state.metal[g.idx(i, 0, k)]).sum::<f64>() * g.cell;
+        // (at 1 µs the depth is a twentieth of a cell: the checks start at 2 µs)
+        0.5 * (column(g.n[0] / 2 - 1) + column(g.n[0] / 2))
+    };
+    let (rows, _) = drive_recording(name, &mut sim, |s| (s.state.time, centre_depth(s)))?;
+    let m = &sim.setup.metal;
+    let p0 = sim.setup.case.boundaries.ambient_pressure;
+    let dp = m.recoil_pressure(t_hot, p0) - m.recoil_pressure(2000.0, p0);
+    let rho = sim.flow.as_ref().map_or(f64::NAN, |f| f.props.density[0]);
+    for &(t, depth) in rows.iter().skip(2) {
+        let expected = dp * t * t / (std::f64::consts::PI * rho * a);
+        out.checks.push(Check::relative(
+            name,
+            &format!("depth at the strip's centre at t = {:.0} µs ({} µm cells)", t * 1e6, cell * 1e6),
+            "m",
+            expected,
+            depth,
+            0.12,
+        ));
+    }
+    out.notes.push(format!("Δp_r = {dp:.4e} Pa (3500 K against 2000 K), ρ = {rho:.1} kg/m³, a = 50 µm; {} steps", sim.state.step));
     Ok(out)
 }
 
