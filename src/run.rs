@@ -78,6 +78,13 @@ pub struct RunSummary {
     pub step_retries: u64,
     /// Metal and vapour volume that left through outflow faces, m³ (the mass errors count it).
     pub outflow_volume_m3: [f64; 2],
+    /// Metal volume evaporated and vapour volume it formed since t = 0, m³ (Eqs. 2, 19).
+    pub evaporated_volume_m3: [f64; 2],
+    /// The energy budget since t = 0, J: initial enthalpy, laser energy incident and
+    /// absorbed, surface losses (convection, radiation, evaporative cooling), net conduction
+    /// in through fixed-temperature faces, enthalpy out through open faces, the evaporated
+    /// metal's enthalpy beyond the vapour's, viscous dissipation.
+    pub energy_budget_j: crate::state::EnergyBudget,
     pub warnings: Vec<String>,
     /// The grains, when the case has `[powder]`.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -299,6 +306,8 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         enthalpy_iterations: sim.totals.enthalpy_iterations,
         step_retries: sim.totals.retries,
         outflow_volume_m3: sim.state.outflow_volume,
+        evaporated_volume_m3: [sim.state.evaporated_volume, sim.state.vapor_formed_volume],
+        energy_budget_j: sim.state.budget,
         warnings: sim.setup.warnings.clone(),
         ray_tracing: sim.setup.laser.as_ref().filter(|l| matches!(l.beam.absorption, crate::laser::SurfaceAbsorption::RayTracing(_))).map(
             |_| {

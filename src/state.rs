@@ -20,7 +20,7 @@ pub struct MeltHistory {
 }
 
 /// Energy bookkeeping since t = 0, J.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct EnergyBudget {
     /// Enthalpy of the domain at t = 0, J.
     pub initial: f64,

@@ -5,11 +5,14 @@
 //!   (2) DEM, Eq. 17 ................... Dem::advance, sub-steps of time.dem_dt
 //!   (3) fictitious particle domain .... not in this build (coupling issue)
 //!   (4) properties, Eq. 1 ............. phase tables; fixed while nothing moves
-//!   (5) laser, Eqs. 12–13 ............. laser::deposit_surface
-//!       energy, Eq. 24 ................ ThermalSolver::step
-//!   (6) phase advection, Eq. 18 ....... Vof::advect (isoAdvector / MULES); Eq. 19 later
-//!   (7) properties, Eq. 1 ............. (unchanged without advection)
-//!   (8) momentum + pressure, Eq. 20 ... FlowSolver::step (projection, balanced-force CSF)
+//!   (5) laser, Eqs. 12–16 ............. laser::deposit_surface, laser::raytrace::trace
+//!       energy, Eq. 24 ................ ThermalSolver::step (+ FlowSolver::dissipation)
+//!   (6) phase advection, Eq. 18 ....... Vof::advect (isoAdvector / MULES) with the mass
+//!                                       transfer of the last rates (Eqs. 2, 19)
+//!       energy advection, Eq. 24 ...... ThermalSolver::advect (vapour formed at T_i, Eq. 4)
+//!   (7) properties, Eq. 1, 20–23 ...... FlowSolver::update_properties, set_thermal_properties
+//!       evaporation, Eqs. 2–6, 19 ..... Evaporation::update, FlowSolver::set_evaporation
+//!   (8) momentum + pressure, Eq. 20 ... FlowSolver::step (projection with ∇·u = Σṁ/ρ)
 //! ```
 //!
 //! Each stage is one line, timed under the name the run's timing table prints.
