@@ -161,16 +161,7 @@ impl Evaporation {
 
     /// Puts back what [`Evaporation::snapshot`] copied.
     pub fn restore(&mut self, snap: &EvaporationSnapshot) {
-        for &c in &self.touched {
-            self.region[c] = Region::None as u8;
-            for f in [&mut self.metal_loss, &mut self.vapor_gain, &mut self.vapor_energy, &mut self.divergence] {
-                f[c] = 0.0;
-            }
-            for f in &mut self.vapor_force {
-                f[c] = 0.0;
-            }
-        }
-        self.touched.clear();
+        self.clear();
         for &(c, region, [loss, gain, energy, div], force) in &snap.cells {
             self.region[c] = region;
             self.metal_loss[c] = loss;
@@ -184,6 +175,21 @@ impl Evaporation {
         }
         self.inner_boundary.clone_from(&snap.inner_boundary);
         self.report = snap.report;
+    }
+
+    /// Resets the cells the last update wrote (regions, rates, forces, inner boundary).
+    fn clear(&mut self) {
+        for &c in &self.touched {
+            self.region[c] = Region::None as u8;
+            for f in [&mut self.metal_loss, &mut self.vapor_gain, &mut self.vapor_energy, &mut self.divergence] {
+                f[c] = 0.0;
+            }
+            for f in &mut self.vapor_force {
+                f[c] = 0.0;
+            }
+        }
+        self.touched.clear();
+        self.inner_boundary.clear();
     }
 
     /// Whether any cell evaporates.
@@ -234,18 +240,7 @@ impl Evaporation {
         velocity: &[Vec<f64>; 3],
         density: &[f64],
     ) -> EvaporationReport {
-        for &c in &self.touched {
-            self.region[c] = Region::None as u8;
-            self.metal_loss[c] = 0.0;
-            self.vapor_gain[c] = 0.0;
-            self.vapor_energy[c] = 0.0;
-            self.divergence[c] = 0.0;
-            for f in &mut self.vapor_force {
-                f[c] = 0.0;
-            }
-        }
-        self.touched.clear();
-        self.inner_boundary.clear();
+        self.clear();
         let g = self.grid.clone();
         let (n, h) = (g.n, g.cell);
         let vol = g.cell_volume();
