@@ -96,6 +96,7 @@ pub struct EvaporationSnapshot {
     #[allow(clippy::type_complexity)]
     cells: Vec<(usize, u8, [f64; 4], [f64; 3])>,
     inner_boundary: Vec<(usize, [f64; 3], f64)>,
+    pairs: Vec<(usize, usize, f64)>,
     report: EvaporationReport,
 }
 
@@ -117,6 +118,8 @@ pub struct Evaporation {
     pub vapor_force: [Vec<f64>; 3],
     /// Inner boundary cells (Eqs. 5, 6): (cell, ū_t (m/s), ρ̄_t/2 (kg/m³)).
     pub inner_boundary: Vec<(usize, [f64; 3], f64)>,
+    /// The evaporation units: (V cell, its III cell, metal mass rate (kg/s)).
+    pub pairs: Vec<(usize, usize, f64)>,
     /// The cells written by the last update (to clear them cheaply).
     touched: Vec<usize>,
     pub report: EvaporationReport,
@@ -135,6 +138,7 @@ impl Evaporation {
             divergence: z(),
             vapor_force: [z(), z(), z()],
             inner_boundary: Vec::new(),
+            pairs: Vec::new(),
             touched: Vec::new(),
             report: EvaporationReport::default(),
         }
@@ -156,7 +160,7 @@ impl Evaporation {
                 (c, self.region[c], [self.metal_loss[c], self.vapor_gain[c], self.vapor_energy[c], self.divergence[c]], force)
             })
             .collect();
-        EvaporationSnapshot { cells, inner_boundary: self.inner_boundary.clone(), report: self.report }
+        EvaporationSnapshot { cells, inner_boundary: self.inner_boundary.clone(), pairs: self.pairs.clone(), report: self.report }
     }
 
     /// Puts back what [`Evaporation::snapshot`] copied.
@@ -174,6 +178,7 @@ impl Evaporation {
             self.touched.push(c);
         }
         self.inner_boundary.clone_from(&snap.inner_boundary);
+        self.pairs.clone_from(&snap.pairs);
         self.report = snap.report;
     }
 
@@ -190,6 +195,7 @@ impl Evaporation {
         }
         self.touched.clear();
         self.inner_boundary.clear();
+        self.pairs.clear();
     }
 
     /// Whether any cell evaporates.
@@ -343,6 +349,7 @@ impl Evaporation {
                 continue;
             }
             report.rate += rate;
+            self.pairs.push((c, k, rate));
             self.metal_loss[c] += rate / vol;
             self.vapor_gain[k] += rate / vol;
             // the vapour formed at T_i: its volume rate times its enthalpy per volume

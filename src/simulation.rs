@@ -504,6 +504,7 @@ impl Simulation {
         let clock_before = (self.state.time, self.state.step);
         let budget_before = self.state.budget;
         let evaporation_before = self.evaporation.as_ref().map(|e| e.snapshot());
+        let thermal_on = self.setup.case.physics.thermal;
         loop {
             if let Some(report) = self.advance(dt) {
                 match self.check_state() {
@@ -511,11 +512,8 @@ impl Simulation {
                         self.record_history(dt);
                         return Ok(report);
                     }
-                    Err(e) if self.moving_before.is_some() && self.dem.is_none() && flow_retries < FLOW_RETRIES && e.retryable() => {
-                        // undo the whole step and take half of it
-                        if std::env::var_os("KEYHOLE_DEBUG").is_some() {
-                            eprintln!("debug: step of {dt:.3e} s undone and halved: {e}");
-                        }
+                    Err(e) => {
+                        // undo the whole step: what a retry or the caller sees is the step start
                         (self.state.time, self.state.step) = clock_before;
                         self.state.budget = budget_before;
                         if let (Some(ev), Some(snap)) = (self.evaporation.as_mut(), evaporation_before.as_ref()) {
@@ -523,25 +521,34 @@ impl Simulation {
                         }
                         if let Some(m) = &self.moving_before {
                             m.restore(&mut self.state);
+                            self.thermal.update_interface(&self.state.metal);
+                        }
+                        if thermal_on {
+                            self.state.temperature.copy_from_slice(&self.t_before);
+                            self.state.enthalpy.copy_from_slice(&self.e_before);
+                        }
+                        let retry = self.moving_before.is_some() && self.dem.is_none() && flow_retries < FLOW_RETRIES && e.retryable();
+                        if !retry {
+                            return Err(e);
+                        }
+                        if std::env::var_os("KEYHOLE_DEBUG").is_some() {
+                            eprintln!("debug: step of {dt:.3e} s undone and halved: {e}");
                         }
                         self.thermal.forget_history();
                         flow_retries += 1;
                         self.totals.retries += 1;
                     }
-                    Err(e) => return Err(e),
                 }
             } else {
+                // `advance` committed nothing but T and E: undo those and retry with dt/2
+                self.state.temperature.copy_from_slice(&self.t_before);
+                self.state.enthalpy.copy_from_slice(&self.e_before);
                 retries += 1;
                 self.totals.retries += 1;
                 if retries > 12 {
-                    self.state.temperature.copy_from_slice(&self.t_before);
-                    self.state.enthalpy.copy_from_slice(&self.e_before);
                     return Err(SimError::NotConverged { time: self.state.time, dt, retries });
                 }
             }
-            // `advance` committed nothing else but T and E: undo those and retry with dt/2.
-            self.state.temperature.copy_from_slice(&self.t_before);
-            self.state.enthalpy.copy_from_slice(&self.e_before);
             dt *= 0.5;
         }
     }

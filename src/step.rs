@@ -115,9 +115,7 @@ impl Simulation {
             // with evaporation, the mass transfer whose divergence the fluxes carry (the
             // rates of the last step's update, Eqs. 2, 18, 19)
             let transfer = self.evaporation.as_ref().filter(|e| e.active()).map(|e| crate::vof::MassTransfer {
-                cells: e.cells(),
-                metal_loss: &e.metal_loss,
-                vapor_gain: &e.vapor_gain,
+                pairs: &e.pairs,
                 metal_density: e.params.metal_density,
                 vapor_density: e.params.vapor_density,
             });

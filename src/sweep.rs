@@ -73,12 +73,21 @@ pub fn variant(base: &str, power: f64, speed: f64) -> Result<(String, f64), Stri
         let from = point("from").ok_or("a [[laser.path]] segment has no from = [x, y]")?;
         let to = point("to").unwrap_or(from);
         let length = ((to[0] - from[0]).powi(2) + (to[1] - from[1]).powi(2)).sqrt();
-        if seg.contains_key("speed") && length > 0.0 {
+        // a segment's own power would override the swept one
+        if seg.contains_key("power") {
+            seg["power"] = toml_edit::value(power);
+        }
+        if length > 0.0 {
+            // a moving segment, given by its speed or its duration: now at `speed`
+            seg.remove("duration");
             seg["speed"] = toml_edit::value(speed);
             duration += length / speed;
             moving += 1;
         } else {
-            let d = seg.get("duration").and_then(|d| d.as_float()).ok_or("a stationary [[laser.path]] segment needs a duration")?;
+            let d = seg
+                .get("duration")
+                .and_then(|d| d.as_float().or_else(|| d.as_integer().map(|i| i as f64)))
+                .ok_or("a stationary [[laser.path]] segment (from = to) needs a duration in s")?;
             duration += d;
         }
     }
@@ -138,6 +147,14 @@ pub fn sweep(base_path: &Path, opts: &SweepOptions) -> Result<Vec<SweepPoint>, S
         }
     }
     let base_dir = base_path.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let mut names = std::collections::HashSet::new();
+    for &p in &opts.powers {
+        for &v in &opts.speeds {
+            if !names.insert(folder_name(p, v)) {
+                return Err(SweepError::Input(format!("P = {p} W, V = {v} m/s appears twice in --power/--speed")));
+            }
+        }
+    }
     // every variant must be a valid case before anything runs
     let mut work = Vec::new();
     for &p in &opts.powers {
@@ -283,5 +300,13 @@ mod tests {
         assert_eq!(folder_name(208.0, 0.8), "P208W_V0.8mps");
         let stationary = base.replace("to = [4e-4, 0.0]\nspeed = 1.0\n", "duration = 1e-4\n");
         assert!(variant(&stationary, 100.0, 1.0).unwrap_err().contains("no moving segment"));
+        // a moving segment given by its duration, with its own power, and an integer duration
+        let own = base.replace("speed = 1.0\n", "duration = 4e-4\npower = 50.0\n").replace("duration = 1e-4\n", "duration = 1\n");
+        let (text, duration) = variant(&own, 208.0, 0.8).unwrap();
+        let doc: toml_edit::DocumentMut = text.parse().unwrap();
+        assert_eq!(doc["laser"]["path"][0]["power"].as_float(), Some(208.0));
+        assert_eq!(doc["laser"]["path"][0]["speed"].as_float(), Some(0.8));
+        assert!(doc["laser"]["path"][0].get("duration").is_none());
+        assert!((duration - (5e-4 + 1.0)).abs() < 1e-12);
     }
 }

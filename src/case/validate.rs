@@ -203,6 +203,12 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
                 "needs physics.thermal = true and physics.flow = true (the vapour forms from the metal's temperature and flows away)",
             );
         }
+        if !ph.evaporative_cooling {
+            warnings.push(
+                "physics.evaporation = true without physics.evaporative_cooling: the evaporated metal takes no latent heat L_v with it (the paper's model has both on)"
+                    .to_string(),
+            );
+        }
         if ph.flow && !case.boundaries.kinds().contains(&Some(FaceKind::Outflow)) {
             cx.fail(
                 &["physics", "evaporation"],
@@ -574,6 +580,13 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
         }
     }
     cx.range(&["time", "max_courant"], case.time.max_courant, "(Courant number)", Open(0.0), Closed(10.0));
+    if ph.flow && case.time.max_courant > 1.0 && case.flow.momentum_advection != MomentumAdvection::SemiLagrangian {
+        cx.fail(
+            &["time", "max_courant"],
+            case.time.max_courant,
+            "above 1 with the flow needs flow.momentum_advection = \"semi-lagrangian\" (the upwind momentum advection is explicit and unstable beyond Courant 1)",
+        );
+    }
     if let Some(gas) = case.time.max_gas_courant {
         if cx.range(&["time", "max_gas_courant"], gas, "(Courant number)", Open(0.0), Closed(10.0))
             && gas > 1.0

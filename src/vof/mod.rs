@@ -49,11 +49,8 @@ pub struct VofReport {
 /// The mass transfer of evaporation over a step (Eq. 18's sources ṁ_i/ρ_i), on the cells
 /// that have one.
 pub struct MassTransfer<'a> {
-    pub cells: &'a [usize],
-    /// Metal lost per cell, kg/(m³ s).
-    pub metal_loss: &'a [f64],
-    /// Vapour gained per cell, kg/(m³ s).
-    pub vapor_gain: &'a [f64],
+    /// The evaporation units: (metal cell, vapour cell, metal mass rate (kg/s)).
+    pub pairs: &'a [(usize, usize, f64)],
     /// Densities of metal and vapour, kg/m³.
     pub metal_density: f64,
     pub vapor_density: f64,
@@ -112,12 +109,13 @@ impl Vof {
         self.transfer.clear();
         let courant = isoadvector::courant(grid, flux, dt);
         // §2.6 step (6): the metal's scheme by its own Courant number, that of the cells
-        // that hold metal (the fast vapour elsewhere, and the crumbs it carries, do not count)
+        // that hold metal (crumbs included: isoAdvector above 1 would clip them); the fast
+        // vapour elsewhere does not count
         let metal_courant = if courant <= 1.0 {
             courant
         } else {
             let held: &[f64] = metal;
-            isoadvector::courant_where(grid, flux, dt, |c| held[c] > crate::flow::ns::METAL_CELL)
+            isoadvector::courant_where(grid, flux, dt, |c| held[c] > 0.0)
         };
         let geometric = match self.scheme {
             Scheme::IsoAdvector => true,
@@ -139,15 +137,25 @@ impl Vof {
             report.metal_clipped = r.clipped_volume;
             report.metal_outflow = r.outflow_volume;
         }
-        // evaporation's metal loss (Eq. 18, ṁ₁/ρ₁), at most what the cell holds
+        // evaporation's metal loss (Eq. 18, ṁ₁/ρ₁), at most what the cell holds, and the
+        // vapour of exactly that mass in the unit's vapour cell (ṁ₂ = −ṁ₁, Eq. 2)
         if let Some(t) = transfer {
-            for &c in t.cells {
-                let removed = (t.metal_loss[c] * dt / t.metal_density).min(metal[c].max(0.0));
-                let added = t.vapor_gain[c] * dt / t.vapor_density;
-                if removed > 0.0 || added > 0.0 {
-                    metal[c] -= removed;
-                    report.metal_evaporated += removed * grid.cell_volume();
-                    self.transfer.push((c, removed, added));
+            let vol = grid.cell_volume();
+            let mut slot = std::collections::HashMap::new();
+            for &(i, k, rate) in t.pairs {
+                let removed = (rate * dt / (t.metal_density * vol)).min(metal[i].max(0.0));
+                if removed <= 0.0 {
+                    continue;
+                }
+                metal[i] -= removed;
+                report.metal_evaporated += removed * vol;
+                for (c, dm, dv) in [(i, removed, 0.0), (k, 0.0, removed * t.metal_density / t.vapor_density)] {
+                    let at = *slot.entry(c).or_insert_with(|| {
+                        self.transfer.push((c, 0.0, 0.0));
+                        self.transfer.len() - 1
+                    });
+                    self.transfer[at].1 += dm;
+                    self.transfer[at].2 += dv;
                 }
             }
             grid.fill_zero_gradient_halos(metal);
