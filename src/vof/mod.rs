@@ -109,13 +109,15 @@ impl Vof {
         self.transfer.clear();
         let courant = isoadvector::courant(grid, flux, dt);
         // §2.6 step (6): the metal's scheme by its own Courant number, that of the cells
-        // that hold metal (crumbs included: isoAdvector above 1 would clip them); the fast
-        // vapour elsewhere does not count
+        // that hold metal; the fast vapour elsewhere and the crumbs it carries do not count
+        // (switching the whole metal to MULES for a crumb smears the melt's surface, and the
+        // heated smear runs away; isoAdvector's bounding clips what a crumb overshoots, which
+        // the metal's mass error shows)
         let metal_courant = if courant <= 1.0 {
             courant
         } else {
             let held: &[f64] = metal;
-            isoadvector::courant_where(grid, flux, dt, |c| held[c] > 0.0)
+            isoadvector::courant_where(grid, flux, dt, |c| held[c] > crate::flow::ns::METAL_CELL)
         };
         let geometric = match self.scheme {
             Scheme::IsoAdvector => true,
