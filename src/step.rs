@@ -256,23 +256,6 @@ impl Simulation {
         );
         s.budget.advected_out += self.comm.sum(out);
         s.budget.evaporation += self.comm.sum(evaporation);
-        if std::env::var_os("KEYHOLE_DEBUG").is_some() {
-            let g = &self.setup.grid;
-            for k in 0..g.n[2] {
-                for j in 0..g.n[1] {
-                    for c in g.row(j, k) {
-                        let t = s.temperature[c];
-                        if !(t > 0.0) {
-                            let tr = transfer.iter().find(|e| e.0 == c);
-                            eprintln!(
-                                "debug: after energy advection T = {t} at {:?}: metal {} (start {}), vapour {} (start {}), E {}, transfer {tr:?}",
-                                g.position(c), s.metal[c], start.metal[c], s.vapor[c], start.vapor[c], s.enthalpy[c]
-                            );
-                        }
-                    }
-                }
-            }
-        }
         self.comm.exchange_halos(&self.setup.grid, &mut s.temperature);
         self.thermal.update_interface(&s.metal);
         self.timers.add("energy advection", clock);

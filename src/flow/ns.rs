@@ -482,19 +482,6 @@ impl FlowSolver {
         self.add_evaporation_forces();
         self.pressure_operator(dt);
         report.seconds[0] = clock.elapsed().as_secs_f64();
-        if std::env::var_os("KEYHOLE_DEBUG").is_some() {
-            let bad = |v: &[f64]| v.iter().position(|x| !x.is_finite());
-            for a in 0..3 {
-                if let Some(c) = bad(&self.force[a]) {
-                    eprintln!("debug: face force {a} non-finite at {:?}", self.grid.position(c));
-                }
-            }
-            for (name, f) in [("rho", &self.rho), ("mu", &self.mu), ("darcy", &self.darcy)] {
-                if let Some(c) = bad(f) {
-                    eprintln!("debug: {name} non-finite at {c}");
-                }
-            }
-        }
         let clock = std::time::Instant::now();
         for a in 0..3 {
             report.viscous[a] = self.predict(comm, a, velocity, dt);
