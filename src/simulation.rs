@@ -600,6 +600,12 @@ impl Simulation {
                             self.state.temperature.copy_from_slice(&self.t_before);
                             self.state.enthalpy.copy_from_slice(&self.e_before);
                         }
+                        // the flow's properties are those of the failed attempt (the retry's
+                        // viscous dissipation reads its viscosity): back to the step start's
+                        if let Some(mut flow) = self.flow.take() {
+                            self.update_flow_properties(&mut flow);
+                            self.flow = Some(flow);
+                        }
                         let retry = self.moving_before.is_some() && self.dem.is_none() && flow_retries < FLOW_RETRIES && e.retryable();
                         if !retry {
                             return Err(e);
@@ -1027,6 +1033,26 @@ mod tests {
         sim.moving_before.as_ref().unwrap().restore(&mut sim.state);
         assert_eq!(sim.state.metal, before);
         assert!(sim.state.velocity.iter().all(|v| v.iter().all(|u| *u == 0.0)));
+    }
+
+    /// A step undone after its checks leaves the flow's properties of the step start (the
+    /// retry's viscous dissipation reads them): a failed attempt's non-finite viscosity once
+    /// made every retry's energy equation non-finite.
+    #[test]
+    fn an_undone_step_restores_the_flow_properties() {
+        let setup = crate::case::load_str(&crate::validate::cases::thermocapillary_case(4), "tc").unwrap();
+        let mut sim = Simulation::new(setup);
+        sim.advance_with_retries(1e-4).unwrap();
+        let sigma = |s: &Simulation| s.flow.as_ref().unwrap().surface_tension_field().unwrap().to_vec();
+        let before = sigma(&sim);
+        // every attempt fails its checks: the step is undone FLOW_RETRIES + 1 times
+        sim.failing_checks = FLOW_RETRIES + 1;
+        assert!(sim.advance_with_retries(1e-4).is_err());
+        assert_eq!(sim.state.step, 1);
+        assert!(sigma(&sim) == before, "σ(T) is not that of the step start");
+        // and an attempt does change them
+        sim.advance_with_retries(1e-4).unwrap();
+        assert!(sigma(&sim) != before);
     }
 
     #[test]

@@ -133,24 +133,9 @@ impl Simulation {
             s.vapor_formed_volume += self.comm.sum(self.last_vof.vapor_formed);
             self.timers.add("advection", clock);
             self.advect_energy(dt);
+            // (7) Properties (Eq. 1) from the new fractions and temperatures.
+            self.update_flow_properties(&mut flow);
             let s = &mut self.state;
-            // (7) Properties (Eq. 1) from the new fractions; with the energy equation the
-            // viscosity (Eq. 22), surface tension (Eq. 23) and Darcy damping (Eq. 20) at T.
-            flow.update_properties(&s.metal, &s.gas, &s.vapor);
-            if thermal_on {
-                let (m, ga, v) = (&self.setup.metal, &self.setup.gas, &self.setup.vapor);
-                let (metal, gas, vapor, temperature) = (&s.metal, &s.gas, &s.vapor, &s.temperature);
-                let p0 = self.setup.case.boundaries.ambient_pressure;
-                let (recoil, buoyancy) = (self.setup.case.physics.recoil, self.setup.case.physics.buoyancy);
-                let rho_metal = flow.props.density[0];
-                flow.set_thermal_properties(|c| {
-                    let t = temperature[c];
-                    let mu = metal[c] * m.mushy_viscosity(t) + gas[c] * ga.viscosity.at(t) + vapor[c] * v.viscosity.at(t);
-                    let p_r = if recoil { m.recoil_pressure(t, p0) } else { 0.0 };
-                    let drho = if buoyancy { metal[c] * (m.density.at(t) - rho_metal) } else { 0.0 };
-                    [mu, m.surface_tension_at(t), m.darcy_coefficient(metal[c], t), p_r, drho]
-                });
-            }
             // (6) Evaporation from the new temperatures and fractions: Regions V, IV, III,
             // the mass transfer (Eqs. 2, 19), the vapour's enthalpy (Eq. 4), the recoil's
             // reaction (Eq. 3), the inner boundary (Eqs. 5, 6) and the divergence they give.
@@ -216,6 +201,28 @@ impl Simulation {
             linear_iterations,
         };
         Some(self.last)
+    }
+
+    /// Flow properties (Eq. 1) from the fractions; with the energy equation the viscosity
+    /// (Eq. 22), surface tension (Eq. 23), Darcy damping (Eq. 20), recoil pressure and
+    /// buoyant density change at T.
+    pub(crate) fn update_flow_properties(&self, flow: &mut crate::flow::ns::FlowSolver) {
+        let s = &self.state;
+        flow.update_properties(&s.metal, &s.gas, &s.vapor);
+        if self.setup.case.physics.thermal {
+            let (m, ga, v) = (&self.setup.metal, &self.setup.gas, &self.setup.vapor);
+            let (metal, gas, vapor, temperature) = (&s.metal, &s.gas, &s.vapor, &s.temperature);
+            let p0 = self.setup.case.boundaries.ambient_pressure;
+            let (recoil, buoyancy) = (self.setup.case.physics.recoil, self.setup.case.physics.buoyancy);
+            let rho_metal = flow.props.density[0];
+            flow.set_thermal_properties(|c| {
+                let t = temperature[c];
+                let mu = metal[c] * m.mushy_viscosity(t) + gas[c] * ga.viscosity.at(t) + vapor[c] * v.viscosity.at(t);
+                let p_r = if recoil { m.recoil_pressure(t, p0) } else { 0.0 };
+                let drho = if buoyancy { metal[c] * (m.density.at(t) - rho_metal) } else { 0.0 };
+                [mu, m.surface_tension_at(t), m.darcy_coefficient(metal[c], t), p_r, drho]
+            });
+        }
     }
 
     /// The melt history of the step just accepted (the time each cell solidified, the

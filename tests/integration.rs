@@ -349,6 +349,13 @@ fn verification_thermocapillary() {
     assert_case_passes("thermocapillary");
 }
 
+/// Thermocapillary migration of a drop (3D, R/h = 8, closed cube of side 6R) against the
+/// Young–Goldstein–Block velocity within 10 % (measured 0.948 V_YGB).
+#[test]
+fn verification_ygb_migration() {
+    assert_case_passes("ygb-migration");
+}
+
 /// Recoil pressure on a flat liquid surface at a uniform 3300 K is balanced by the pressure
 /// jump 0.54 p0 exp(L_v M (T − T_LV)/(R T T_LV)), the surface at rest.
 #[test]

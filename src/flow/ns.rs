@@ -335,6 +335,11 @@ impl FlowSolver {
     }
 
     /// The cell densities ρ = Σα_i ρ_i (Eq. 1) of the coming step, kg/m³.
+    /// σ(T) of every cell (N/m), when the energy equation sets it (Eq. 23).
+    pub(crate) fn surface_tension_field(&self) -> Option<&[f64]> {
+        self.sigma.as_deref()
+    }
+
     pub fn density(&self) -> &[f64] {
         &self.rho
     }
@@ -492,6 +497,22 @@ impl FlowSolver {
         report.seconds[2] = clock.elapsed().as_secs_f64();
         report.max_speed = (0..3).map(|a| self.grid.max_planes(|k| face_max(&self.grid, &velocity[a], k))).fold(0.0, f64::max);
         report
+    }
+
+    /// The net surface force on the domain, N (Σ of the face forces times the cell volume):
+    /// of the normal part σκ∇G alone, and with the Marangoni stress (`marangoni` on). For a
+    /// closed interface the exact total is zero; a diagnostic of the discretisation (it
+    /// overwrites the force field, which the next step recomputes).
+    pub(crate) fn net_surface_force(&mut self, metal: &[f64]) -> ([f64; 3], [f64; 3]) {
+        let vol = self.grid.cell_volume();
+        let keep = self.marangoni;
+        self.marangoni = false;
+        self.surface_tension(metal);
+        let normal = [0, 1, 2].map(|a| self.force[a].iter().sum::<f64>() * vol);
+        self.marangoni = keep;
+        self.surface_tension(metal);
+        let total = [0, 1, 2].map(|a| self.force[a].iter().sum::<f64>() * vol);
+        (normal, total)
     }
 
     /// Surface-tension force per unit volume on the faces, N/m³.

@@ -92,6 +92,10 @@ impl Pcg {
             stats.converged = true;
             return stats;
         }
+        if !r0.is_finite() {
+            // a non-finite right-hand side or start: nothing to iterate on
+            return stats;
+        }
         // The loop fuses the vector updates into the passes that read the vectors anyway:
         //   z = M r and r·z in the V-cycle; x += α_prev p, p = z + β p and A p, p·Ap in one
         //   pass; r −= α Ap and r·r in one pass.
@@ -185,6 +189,9 @@ fn apply_update(
     let [nx, ny, nz] = grid.n;
     let [_, sy, sz] = grid.stride();
     let (pp, xp, app) = (SharedMut(p.as_mut_ptr()), SharedMut(x.as_mut_ptr()), SharedMut(ap.as_mut_ptr()));
+    // The first iteration sets p = z exactly: what an earlier solve left in p must not enter,
+    // not even as 0 · p (a non-finite p from a failed solve would poison every later one).
+    let fresh = alpha_prev == 0.0 && beta == 0.0;
     // SAFETY (both closures): plane k of p, x and Ap is touched only by the task given k.
     let update = |k: usize| unsafe {
         for j in 0..ny {
@@ -192,9 +199,13 @@ fn apply_update(
             let pr = std::slice::from_raw_parts_mut(pp.at(s), nx);
             let xr = std::slice::from_raw_parts_mut(xp.at(s), nx);
             let zr = &z[s..s + nx];
-            for i in 0..nx {
-                xr[i] += alpha_prev * pr[i];
-                pr[i] = zr[i] + beta * pr[i];
+            if fresh {
+                pr.copy_from_slice(zr);
+            } else {
+                for i in 0..nx {
+                    xr[i] += alpha_prev * pr[i];
+                    pr[i] = zr[i] + beta * pr[i];
+                }
             }
         }
         if grid.periodic[0] || grid.periodic[1] {
@@ -295,6 +306,64 @@ mod tests {
         let mut r = grid.zeros();
         let rr = op.residual(&grid, &x, &b, &mut r).sqrt();
         assert!(rr <= 1.01e-10 * stats.initial_residual, "true residual {rr} vs {stats:?}");
+    }
+
+    /// A solve of a non-finite right-hand side fails at once and leaves the solver usable: the
+    /// next solve with the same scratch vectors converges to the same x as a fresh solver's
+    /// (a stale non-finite search direction once stopped every later solve at its first
+    /// iteration, as 0 · NaN is NaN).
+    #[test]
+    fn a_failed_solve_does_not_poison_the_next() {
+        let n = [12, 10, 9];
+        let grid = Grid::new(n, 1.0, [0.0; 3], [false; 3], 1);
+        let mut op = Stencil7::zeros(&grid);
+        let mut b = grid.zeros();
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    let c = grid.idx(i, j, k);
+                    op.diag[c] = 0.01;
+                    if i > 0 {
+                        op.cx[c] = 1.0;
+                    }
+                    if j > 0 {
+                        op.cy[c] = 1.0;
+                    }
+                    if k > 0 {
+                        op.cz[c] = 1.0;
+                    }
+                    b[c] = ((i + 2 * j + 3 * k) % 5) as f64;
+                }
+            }
+        }
+        op.finish(&grid);
+        let mut mg = Multigrid::new(&grid, MultigridParams::default());
+        mg.setup(&grid, &op);
+        let tol = Tolerance { relative: 1e-10, absolute: 0.0, max_iterations: 100 };
+        let mut fresh_x = grid.zeros();
+        let fresh = Pcg::new(&grid).solve(&grid, &op, &mut mg, &Serial, &b, &mut fresh_x, tol);
+        assert!(fresh.converged, "{fresh:?}");
+        let mut pcg = Pcg::new(&grid);
+        let mut bad = b.clone();
+        bad[grid.idx(3, 4, 5)] = f64::NAN;
+        let mut x = grid.zeros();
+        let failed = pcg.solve(&grid, &op, &mut mg, &Serial, &bad, &mut x, tol);
+        assert!(!failed.converged && failed.iterations == 0, "{failed:?}");
+        // what a failure inside the iteration would leave behind (in the interior cells:
+        // the halos of non-periodic axes are never written)
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for c in grid.row(j, k) {
+                    pcg.p[c] = f64::NAN;
+                }
+            }
+        }
+        let mut x = grid.zeros();
+        let again = pcg.solve(&grid, &op, &mut mg, &Serial, &b, &mut x, tol);
+        assert!(again.converged, "{again:?}");
+        assert_eq!(again.iterations, fresh.iterations);
+        let worst = x.iter().zip(&fresh_x).map(|(a, f)| (a - f).abs()).fold(0.0, f64::max);
+        assert!(worst == 0.0, "differs from a fresh solver's x by {worst}");
     }
 
     /// Periodic axes, odd sizes and a one-cell axis (a 2D run) must all coarsen and converge.

@@ -69,6 +69,11 @@ pub const CASES: &[CaseDef] = &[
         run: thermocapillary,
     },
     CaseDef {
+        name: "ygb-migration",
+        about: "thermocapillary migration of a drop in a temperature gradient (3D) against Young–Goldstein–Block",
+        run: ygb_migration,
+    },
+    CaseDef {
         name: "recoil-flat",
         about: "recoil pressure on a flat Ti-6Al-4V surface at a uniform 3300 K: pressure jump against 0.54 p0 exp(…)",
         run: recoil_flat,
@@ -1142,6 +1147,157 @@ fn thermocapillary(size: Size, _plots: Option<&Path>) -> Result<Outcome, String>
         band_top / u_s,
         sim.state.step
     ));
+    Ok(out)
+}
+
+/// Young–Goldstein–Block thermocapillary migration (J. Fluid Mech. 6 (1959) 350): a drop of
+/// radius R = 0.5 mm in a liquid of the same density (1000 kg/m³), viscosity (μ = 0.1 Pa s),
+/// conductivity (100 W/(m K)) and heat capacity (1000 J/(kg K)), σ = 0.05 + dσ/dT (T − 1800 K)
+/// with dσ/dT = −1e-4 N/(m K), in a closed cube of side 6R whose bottom and top are held at
+/// 1850 K and 1950 K (G = 100 K / 6R), no gravity, `cells` cells across R. Creeping flow
+/// (Re = Ma ≈ 0.01, Ca ≈ 5e-3): the drop moves up the gradient at
+/// V_YGB = 2 |dσ/dT| G R / ((2 + k_d/k)(2μ + 3μ_d)) = (2/15) |dσ/dT| G R / μ here. Runs for
+/// `viscous_times` of ρR²/μ. The migration velocity is the rise rate of the drop's centroid.
+pub fn ygb_migration_case(cells: usize, viscous_times: f64) -> String {
+    let radius = 5e-4;
+    let h = radius / cells as f64;
+    let side = 6.0 * radius;
+    let t_end = viscous_times * 1000.0 * radius * radius / 0.1;
+    format!(
+        r#"title = "Young–Goldstein–Block drop migration, R/h = {cells}"
+[domain]
+size = [{side:e}, {side:e}, {side:e}]
+cell = {h:e}
+[boundaries]
+ambient_temperature = 1900.0
+[boundaries.temperature]
+z_min = 1850.0
+z_max = 1950.0
+[time]
+end = {t_end:e}
+max_dt = 1e-3
+output_every = {every:e}
+[[initial.region]]
+shape = "sphere"
+center = [{c:e}, {c:e}, {c:e}]
+radius = {radius:e}
+phase = "metal"
+[materials.metal]
+density = 1000.0
+heat_capacity = 1000.0
+conductivity = 100.0
+solidus = 1700.0
+liquidus = 1800.0
+latent_heat_fusion = 0.0
+viscosity = 0.1
+solid_viscosity = 0.1
+surface_tension = 0.05
+surface_tension_gradient = -1e-4
+[materials.gas]
+density = 1000.0
+heat_capacity = 1000.0
+conductivity = 100.0
+viscosity = 0.1
+[vof]
+scheme = "isoadvector"
+[physics]
+flow = true
+melting = false
+convection = false
+radiation = false
+gravity = [0.0, 0.0, 0.0]
+[output]
+fields = false
+plots = false
+"#,
+        c = side / 2.0,
+        every = t_end / 40.0
+    )
+}
+
+/// Height of the drop's centroid Σ α z / Σ α, m.
+fn drop_centroid_height(sim: &Simulation) -> f64 {
+    let g = &sim.setup.grid;
+    let (mut num, mut den) = (0.0, 0.0);
+    for k in 0..g.n[2] {
+        let z = g.center(0, 0, k)[2];
+        for j in 0..g.n[1] {
+            for c in g.row(j, k) {
+                num += sim.state.metal[c] * z;
+                den += sim.state.metal[c];
+            }
+        }
+    }
+    num / den
+}
+
+fn ygb_migration(size: Size, plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    let (radius, mu, dsigma_dt): (f64, f64, f64) = (5e-4, 0.1, -1e-4);
+    let gradient = 100.0 / (6.0 * radius);
+    let v_ygb = 2.0 / 15.0 * dsigma_dt.abs() * gradient * radius / mu;
+    let t_visc = 1000.0 * radius * radius / mu;
+    let resolutions: &[usize] = match size {
+        Size::Ci => &[8],
+        Size::Full => &[4, 6, 8, 12],
+    };
+    let mut curves = Vec::new();
+    for &cells in resolutions {
+        let setup = load_str(&ygb_migration_case(cells, 4.0), "ygb-migration").map_err(|e| e.to_string())?;
+        let mut sim = Simulation::new(setup);
+        // start from the conduction profile between the bottom and the top
+        let g = sim.setup.grid.clone();
+        let side = g.n[2] as f64 * g.cell;
+        for k in 0..g.n[2] {
+            for j in 0..g.n[1] {
+                for c in g.row(j, k) {
+                    sim.state.temperature[c] = 1850.0 + 100.0 * g.center(0, 0, k)[2] / side;
+                }
+            }
+        }
+        sim.restart_temperature();
+        let (centroid, secs) = drive_recording("ygb-migration", &mut sim, |s| (s.state.time, drop_centroid_height(s)))?;
+        // the net capillary force on the drop (zero for the exact surface force): its z part
+        // against the normal part's exact (8/3)πR²|dσ/dT|G
+        let metal = sim.state.metal.clone();
+        let mut flow = sim.flow.take().ok_or("ygb-migration: no flow solver")?;
+        let (_, net) = flow.net_surface_force(&metal);
+        sim.flow = Some(flow);
+        let normal_exact = 8.0 / 3.0 * std::f64::consts::PI * radius * radius * dsigma_dt.abs() * gradient;
+        // the migration velocity: the centroid's rise between consecutive outputs
+        let history: Vec<(f64, f64)> =
+            centroid.windows(2).map(|w| (0.5 * (w[0].0 + w[1].0) / t_visc, (w[1].1 - w[0].1) / (w[1].0 - w[0].0))).collect();
+        let v = history.last().map_or(f64::NAN, |p| p.1);
+        // steadiness: the change over the last viscous time
+        let earlier = history.iter().rev().find(|p| p.0 <= 3.0 + 1e-9).map_or(f64::NAN, |p| p.1);
+        // R/h = 4 and 6 (full size) show the convergence; they are not held to the tolerance
+        if cells >= 8 {
+            out.checks.push(Check::relative(
+                "ygb-migration",
+                &format!("migration velocity (centroid) after 4 ρR²/μ, R/h = {cells}, against V_YGB"),
+                "m/s",
+                v_ygb,
+                v,
+                0.10,
+            ));
+        }
+        out.notes.push(format!(
+            "R/h = {cells}: V = {v:.4e} m/s = {:.3} V_YGB (V_YGB = {v_ygb:.4e} m/s; Re = {:.3}, Ca = {:.1e}); change over the last ρR²/μ {:.2} %; net capillary force at the end {:.4} of the normal part's (8/3)πR²|dσ/dT|G; {} steps in {secs:.1} s; volume drift {:.1e}",
+            v / v_ygb,
+            1000.0 * v_ygb * radius / mu,
+            mu * v_ygb / 0.04,
+            100.0 * (v - earlier).abs() / v.abs(),
+            net[2] / normal_exact,
+            sim.state.step,
+            sim.metrics().mass_error_metal
+        ));
+        curves.push((format!("R/h = {cells}"), history.iter().map(|p| (p.0, p.1 / v_ygb)).collect::<Vec<_>>()));
+    }
+    out.plots.extend(plot(plots, "ygb-migration.png", |path| {
+        let mut series: Vec<(&str, Vec<(f64, f64)>)> = curves.iter().map(|(n, c)| (n.as_str(), c.clone())).collect();
+        series.push(("V_YGB", vec![(0.0, 1.0), (4.0, 1.0)]));
+        compare_png(path, "Young–Goldstein–Block migration", ("t μ / ρR²", "V / V_YGB"), &series, &[])
+    }));
     Ok(out)
 }
 
