@@ -336,6 +336,7 @@ impl FlowSolver {
 
     /// The cell densities ρ = Σα_i ρ_i (Eq. 1) of the coming step, kg/m³.
     /// σ(T) of every cell (N/m), when the energy equation sets it (Eq. 23).
+    #[cfg(test)]
     pub(crate) fn surface_tension_field(&self) -> Option<&[f64]> {
         self.sigma.as_deref()
     }
