@@ -900,8 +900,15 @@ impl FlowSolver {
             // velocity plus gravity, with Δt/ρ of the inner cell as the pressure's boundary
             // coefficient holds it (so a hydrostatic column under an open face stays at
             // rest). Viscosity and advection of the normal component vanish there (zero
-            // gradient).
+            // gradient). Inflow comes from the ambient at rest at the boundary's total
+            // pressure (OpenFOAM's totalPressure): the static pressure at the face is
+            // p₀ − ½ρw² for an inflow speed w, which decelerates the inflow by
+            // Δt w²/h in the step — taken implicitly, w ← w/(1 + wΔt/h), so the inflow
+            // cannot reverse and a self-sustained inflow (the zero-gradient ghost feeding
+            // the face its own value) dies out instead of running away.
             let (open_lo, open_hi) = (self.open[2 * a], self.open[2 * a + 1]);
+            let dt_h = dt / h;
+            let damp_inflow = |w: f64| w / (1.0 + w * dt_h);
             for k in 0..n[2] {
                 for j in 0..n[1] {
                     for i in 0..n[0] {
@@ -911,12 +918,16 @@ impl FlowSolver {
                             let hi = c + n[a] * s[a];
                             let inner_hi = hi - s[a];
                             velocity[a][c] = if open_lo {
-                                velocity[a][c] + self.open_dt_over_rho(c) * self.rho[c] * self.params.gravity[a]
+                                let u = velocity[a][c];
+                                let u = if u > 0.0 { damp_inflow(u) } else { u };
+                                u + self.open_dt_over_rho(c) * self.rho[c] * self.params.gravity[a]
                             } else {
                                 0.0
                             };
                             velocity[a][hi] = if open_hi {
-                                velocity[a][hi] + self.open_dt_over_rho(inner_hi) * self.rho[inner_hi] * self.params.gravity[a]
+                                let u = velocity[a][hi];
+                                let u = if u < 0.0 { -damp_inflow(-u) } else { u };
+                                u + self.open_dt_over_rho(inner_hi) * self.rho[inner_hi] * self.params.gravity[a]
                             } else {
                                 0.0
                             };

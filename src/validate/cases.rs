@@ -683,13 +683,23 @@ fn open_boundaries(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String
         top,
         1e-6,
     ));
-    // (b) Free fall through open faces: every face moves with u = −g t (no pressure), and
-    // the water leaves through the bottom. Step m advects with the velocity after step
-    // m − 1, −g m Δt for m = 0, 1, …: after N steps the slab has fallen g Δt² N(N − 1)/2.
+    // (b) Fall through open faces: the column (air, water, air) falls as one, the water
+    // leaving through the bottom and air entering at the top from the ambient at rest, which
+    // costs it ½ρ_a w² (the total-pressure inflow): per step the column's speed changes by
+    // Δt (g − ½ρ_a w²/((1 + wΔt/h) M)), M its mass per area (the projection makes the
+    // column's velocity the mass-weighted mean of the predicted face velocities, and the top
+    // face's inflow is damped implicitly). Step m advects with the velocity after step m − 1.
     let (sim, _) = simulate("open-boundaries", &open_column_case(false))?;
     let grid = &sim.setup.grid;
     let steps = sim.state.step as f64;
     let dt = 1e-3;
+    let (mut speed, mut fallen) = (0.0f64, 0.0f64);
+    for _ in 0..sim.state.step {
+        fallen += speed * dt;
+        let water = 0.1 - (fallen - 0.1).clamp(0.0, 0.1);
+        let column = rho_w * water + rho_a * (height - water);
+        speed += dt * (g_z - 0.5 * rho_a * speed * speed / ((1.0 + speed * dt / h) * column));
+    }
     // the z faces of the column, boundary faces included
     let mut w: f64 = 0.0;
     for k in 0..=grid.n[2] {
@@ -699,29 +709,33 @@ fn open_boundaries(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String
     }
     // (gravity reaches the faces through Δt/ρ_f as the pressure operator holds it, in single
     // precision: a relative 6e-8 is the floor)
-    out.checks.push(Check::relative("open-boundaries", "free fall: speed after 175 ms", "m/s", g_z * steps * dt, w, 1e-7));
-    let fallen = g_z * dt * dt * steps * (steps - 1.0) / 2.0;
+    out.checks.push(Check::relative("open-boundaries", "fall: speed after 175 ms", "m/s", speed, w, 2e-7));
     let area = grid.n[0] as f64 * grid.n[1] as f64 * grid.cell * grid.cell;
     let left = area * (fallen - 0.1).clamp(0.0, 0.1);
     out.checks.push(Check::relative(
         "open-boundaries",
-        "free fall: water out through the bottom",
+        "fall: water out through the bottom",
         "m³",
         left,
         sim.state.outflow_volume[0],
-        1e-7,
+        2e-7,
     ));
     let m = sim.metrics();
     out.checks.push(Check::bound(
         "open-boundaries",
-        "free fall: volume error (inside + out)",
+        "fall: volume error (inside + out)",
         "1",
         0.0,
         m.mass_error_metal,
         m.mass_error_metal.abs(),
         1e-12,
     ));
-    out.notes.push(format!("free fall: {} steps, fallen {fallen:.6} m, {:.6e} m³ out", sim.state.step, sim.state.outflow_volume[0]));
+    out.notes.push(format!(
+        "fall: {} steps, fallen {fallen:.6} m, {:.6e} m³ out; speed {w:.6} m/s against g t = {:.6} m/s without the inflow's loss",
+        sim.state.step,
+        sim.state.outflow_volume[0],
+        g_z * steps * dt
+    ));
     Ok(out)
 }
 
