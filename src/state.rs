@@ -48,12 +48,14 @@ impl EnergyBudget {
         self.surface_loss - self.boundary_inflow + self.advected_out + self.evaporation
     }
 
-    /// (absorbed + dissipated − stored − lost) / absorbed, with `stored` the enthalpy gained since t = 0
-    /// (J). Without laser energy the denominator is the larger of |stored| and |lost|.
+    /// (absorbed + dissipated − stored − lost) / scale, with `stored` the enthalpy gained since
+    /// t = 0 (J) and the scale the largest of the absorbed laser energy, |stored| and |lost|
+    /// (the absorbed energy in a laser run; without a laser the energy that moved, so that a
+    /// round-off absorbed energy cannot blow the ratio up).
     pub fn error(&self, enthalpy_now: f64) -> f64 {
         let stored = enthalpy_now - self.initial;
         let residual = self.absorbed + self.dissipation - stored - self.lost();
-        let scale = if self.absorbed > 0.0 { self.absorbed } else { stored.abs().max(self.lost().abs()) };
+        let scale = self.absorbed.abs().max(stored.abs()).max(self.lost().abs());
         if scale > 0.0 {
             residual / scale
         } else {
