@@ -322,7 +322,8 @@ fn verification_static_drop() {
 }
 
 /// Outflow faces: a hydrostatic column under an open top stays at rest with p = 0 on the
-/// face; a slab falling freely leaves through an open bottom with its volume accounted for.
+/// face; a falling column leaves through an open bottom with its volume accounted for, the
+/// air entering at the open top paying its ½ρw² (total-pressure inflow).
 #[test]
 fn verification_open_boundaries() {
     assert_case_passes("open-boundaries");

@@ -50,7 +50,7 @@ pub const CASES: &[CaseDef] = &[
     },
     CaseDef {
         name: "open-boundaries",
-        about: "outflow faces: hydrostatic column under an open top, free fall of a slab out through an open bottom",
+        about: "outflow faces: hydrostatic column under an open top, a falling column out through an open bottom (total-pressure inflow at the top)",
         run: open_boundaries,
     },
     CaseDef {
@@ -645,7 +645,7 @@ gravity = [0.0, 0.0, -9.81]
 fields = false
 plots = false
 "#,
-        what = if hydrostatic { "hydrostatic column" } else { "free fall" },
+        what = if hydrostatic { "hydrostatic column" } else { "falling column" },
         every = end / 5.0
     )
 }
