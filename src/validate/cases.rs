@@ -1593,6 +1593,31 @@ fn evaporation_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
     // divergence, 1e-10 of the source, the gas content and its enthalpy differ by as much)
     out.checks.push(Check::bound(name, "temperature stays uniform (largest |T − 3300 K|)", "K", 0.0, spread, spread, 1e-4));
     out.checks.push(Check::bound(name, "energy balance", "1", 0.0, last.energy_error, last.energy_error.abs(), 1e-9));
+    // Eq. 3: the generated vapour takes the recoil's reaction, so the recoil on the metal (the
+    // surface force's normal part, σκ∇G = 0 on the flat surface, plus p_r ∇G) and the force
+    // on the vapour sum to zero, against p_r A
+    let vol = g.cell_volume();
+    let on_vapor: f64 = (0..g.len()).map(|c| ev.vapor_force[2][c]).sum::<f64>() * vol;
+    let p_r = m.recoil_pressure(t, p0);
+    let metal_now = sim.state.metal.clone();
+    let mut flow = sim.flow.take().ok_or("evaporation-flat: no flow solver")?;
+    let (on_metal, _) = flow.net_surface_force(&metal_now);
+    sim.flow = Some(flow);
+    let imbalance = (on_metal[2] + on_vapor) / (p_r * area);
+    out.checks.push(Check::bound(
+        name,
+        "momentum: recoil on the metal + its reaction on the vapour (Eq. 3), / p_r A",
+        "1",
+        0.0,
+        imbalance,
+        imbalance.abs(),
+        1e-5,
+    ));
+    out.notes.push(format!(
+        "Eq. 3: recoil on the metal {:.6e} N, on the vapour {on_vapor:.6e} N, p_r A = {:.6e} N",
+        on_metal[2],
+        p_r * area
+    ));
     out.notes.push(format!(
         "j = {flux:.4e} kg/(m² s), ρ₁ = {rho_metal:.1}, ρ_v = {rho_vapor:.4} kg/m³; evaporated {:.4e} kg in {} steps; regions V/IV/III: {}/{}/{} cells",
         last.evaporated_mass_kg,
