@@ -2,7 +2,8 @@
 //!
 //! Melt (DESIGN.md §3): metal (α_1 ≥ 0.5) at or above T_mid = (T_s + T_l)/2. Depth, width
 //! and length are read off the T_mid isotherm, linearly interpolated between the centre of
-//! a melt cell and the centre of its non-melt metal neighbour (not counted in whole cells).
+//! a melt cell and the centre of its non-melt metal neighbour (not counted in whole cells),
+//! over the largest face-connected set of melt cells (spatter is not the pool).
 //! Width is across and length along the scan direction (across = y for a stationary beam
 //! or a scan along x). A melt pool that touches a symmetry face is mirrored across it.
 
@@ -83,7 +84,8 @@ pub fn melt_pool(
     let n = grid.n;
     let stride = grid.stride();
     let vol = grid.cell_volume();
-    let is_melt = |c: usize| metal[c] >= 0.5 && temperature[c] >= t_mid;
+    let pool = largest_region(grid, |c| metal[c] >= 0.5 && temperature[c] >= t_mid);
+    let is_melt = |c: usize| pool[c];
     let ext = (0..n[2])
         .into_par_iter()
         .map(|k| {
@@ -157,6 +159,62 @@ pub fn melt_pool(
         }
     }
     MeltPool { depth: (substrate_top - ext.z_min).max(0.0), width, length, volume: ext.volume }
+}
+
+/// The largest face-connected set of the interior cells where `inside` holds (periodic
+/// axes wrap): the melt pool proper, without the spatter drops flying above it or resting
+/// on the plate beside it, which would otherwise widen and lengthen the pool.
+fn largest_region(grid: &Grid, inside: impl Fn(usize) -> bool + Sync) -> Vec<bool> {
+    let n = grid.n;
+    let s = grid.stride();
+    let mut label = vec![0u32; grid.len()];
+    let mut sizes = vec![0usize]; // label 0: outside or not yet visited
+    let mut stack = Vec::new();
+    for k in 0..n[2] {
+        for j in 0..n[1] {
+            for c in grid.row(j, k) {
+                if label[c] != 0 || !inside(c) {
+                    continue;
+                }
+                let id = sizes.len() as u32;
+                let mut size = 0;
+                label[c] = id;
+                stack.push(c);
+                while let Some(q) = stack.pop() {
+                    size += 1;
+                    let ijk = grid.position(q);
+                    for a in 0..3 {
+                        if n[a] == 1 {
+                            continue;
+                        }
+                        let lo = if ijk[a] > 0 {
+                            Some(q - s[a])
+                        } else if grid.periodic[a] {
+                            Some(q + (n[a] - 1) * s[a])
+                        } else {
+                            None
+                        };
+                        let hi = if ijk[a] + 1 < n[a] {
+                            Some(q + s[a])
+                        } else if grid.periodic[a] {
+                            Some(q - (n[a] - 1) * s[a])
+                        } else {
+                            None
+                        };
+                        for nb in [lo, hi].into_iter().flatten() {
+                            if label[nb] == 0 && inside(nb) {
+                                label[nb] = id;
+                                stack.push(nb);
+                            }
+                        }
+                    }
+                }
+                sizes.push(size);
+            }
+        }
+    }
+    let largest = (1..sizes.len()).max_by_key(|&l| sizes[l]).unwrap_or(0) as u32;
+    label.iter().map(|&l| l != 0 && l == largest).collect()
 }
 
 /// Depth of the vapour depression below the original surface, m: the largest drop of the
@@ -341,6 +399,42 @@ mod tests {
         assert!((mp.depth - iso_depth).abs() < 1e-9, "{mp:?}");
         assert!((mp.length - 6e-5).abs() < 1e-9, "{mp:?}");
         assert!((mp.width - 10.0 * h).abs() < 1e-12, "{mp:?}"); // touches both y walls
+    }
+
+    /// A molten spatter drop resting on the plate beside the pool, and one flying above it,
+    /// are not part of the pool: width, length and depth are the pool's alone.
+    #[test]
+    fn spatter_does_not_widen_the_melt_pool() {
+        let h = 1e-5;
+        let g = Grid::new([20, 20, 12], h, [0.0; 3], [false; 3], 2);
+        let top = 8.0 * h;
+        let (mut t, mut a) = (g.filled(300.0), g.zeros());
+        for k in 0..8 {
+            for j in 0..20 {
+                for i in 0..20 {
+                    a[g.idx(i, j, k)] = 1.0;
+                }
+            }
+        }
+        // the pool: cells 8..12 in x and y, the top three layers
+        for k in 5..8 {
+            for j in 8..12 {
+                for i in 8..12 {
+                    t[g.idx(i, j, k)] = 3000.0;
+                }
+            }
+        }
+        let faces = [FaceKind::Wall; 6];
+        let alone = melt_pool(&g, &t, &a, 2000.0, top, [1.0, 0.0], &faces, |_| 0.0);
+        // a drop on the plate at y = 1.5 cells, and one in the gas above the pool
+        for c in [g.idx(10, 1, 8), g.idx(3, 10, 10)] {
+            a[c] = 1.0;
+            t[c] = 3000.0;
+        }
+        g.fill_zero_gradient_halos(&mut t);
+        let with_spatter = melt_pool(&g, &t, &a, 2000.0, top, [1.0, 0.0], &faces, |_| 0.0);
+        assert_eq!((with_spatter.width, with_spatter.length, with_spatter.depth), (alone.width, alone.length, alone.depth));
+        assert!(alone.width > 3.5 * h && alone.width < 4.0 * h, "{alone:?}"); // 3 cells + 2 × 0.37 to T_mid
     }
 
     #[test]
