@@ -709,7 +709,7 @@ fn open_boundaries(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String
     }
     // (gravity reaches the faces through Δt/ρ_f as the pressure operator holds it, in single
     // precision: a relative 6e-8 is the floor)
-    out.checks.push(Check::relative("open-boundaries", "fall: speed after 175 ms", "m/s", speed, w, 2e-7));
+    out.checks.push(Check::relative("open-boundaries", "fall: speed after 175 ms", "m/s", speed, w, 1e-7));
     let area = grid.n[0] as f64 * grid.n[1] as f64 * grid.cell * grid.cell;
     let left = area * (fallen - 0.1).clamp(0.0, 0.1);
     out.checks.push(Check::relative(
@@ -718,7 +718,7 @@ fn open_boundaries(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String
         "m³",
         left,
         sim.state.outflow_volume[0],
-        2e-7,
+        1e-7,
     ));
     let m = sim.metrics();
     out.checks.push(Check::bound(
