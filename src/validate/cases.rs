@@ -1027,6 +1027,15 @@ fn darcy_channel(size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
     Ok(out)
 }
 
+/// The constant-property liquid of the Marangoni checks as the metal phase: ρ = 1000 kg/m³,
+/// c = 1000 J/(kg K), k = 100 W/(m K), μ = 0.1 Pa s, liquid above 1800 K (no latent heat),
+/// σ = `sigma_liquidus` (N/m) − 1e-4 N/(m K) × (T − 1800 K) (Eq. 23).
+fn marangoni_liquid(sigma_liquidus: f64) -> String {
+    format!(
+        "[materials.metal]\ndensity = 1000.0\nheat_capacity = 1000.0\nconductivity = 100.0\nsolidus = 1700.0\nliquidus = 1800.0\nlatent_heat_fusion = 0.0\nviscosity = 0.1\nsolid_viscosity = 0.1\nsurface_tension = {sigma_liquidus:?}\nsurface_tension_gradient = -1e-4\n"
+    )
+}
+
 /// A liquid layer (d = 1 mm; ρ = 1000 kg/m³, μ = 0.1 Pa s) under a gas layer of the same
 /// depth (ρ = 1, μ = 1e-3, slip lid) in a 2D cavity 10 d long, `cells` cells across d, the end
 /// walls held at 1950 and 1850 K (above the liquidus: dσ/dT = −1e-4 N/(m K) acts), both
@@ -1052,18 +1061,7 @@ x_max = 1850.0
 end = {end}
 max_dt = 1e-4
 output_every = 0.01
-[materials.metal]
-density = 1000.0
-heat_capacity = 1000.0
-conductivity = 100.0
-solidus = 1700.0
-liquidus = 1800.0
-latent_heat_fusion = 0.0
-viscosity = 0.1
-solid_viscosity = 0.1
-surface_tension = 0.02
-surface_tension_gradient = -1e-4
-[materials.gas]
+{liquid}[materials.gas]
 density = 1.0
 heat_capacity = 1000.0
 conductivity = 0.1
@@ -1082,7 +1080,8 @@ plots = false
 "#,
         lx = 10.0 * d,
         lz = 2.0 * d,
-        end = 0.06
+        end = 0.06,
+        liquid = marangoni_liquid(0.02)
     )
 }
 
@@ -1196,18 +1195,7 @@ shape = "sphere"
 center = [{c:e}, {c:e}, {c:e}]
 radius = {radius:e}
 phase = "metal"
-[materials.metal]
-density = 1000.0
-heat_capacity = 1000.0
-conductivity = 100.0
-solidus = 1700.0
-liquidus = 1800.0
-latent_heat_fusion = 0.0
-viscosity = 0.1
-solid_viscosity = 0.1
-surface_tension = 0.05
-surface_tension_gradient = -1e-4
-[materials.gas]
+{liquid}[materials.gas]
 density = 1000.0
 heat_capacity = 1000.0
 conductivity = 100.0
@@ -1225,7 +1213,8 @@ fields = false
 plots = false
 "#,
         c = side / 2.0,
-        every = t_end / 40.0
+        every = t_end / 40.0,
+        liquid = marangoni_liquid(0.05)
     )
 }
 
