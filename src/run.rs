@@ -118,6 +118,8 @@ pub struct RaySummary {
     pub capped: usize,
     /// Incidences at cells without a gradient (normal taken along the ray).
     pub degenerate_normals: usize,
+    /// Pieces split off reflected rays at thin cells (each intercepts its share of the ray).
+    pub thin_splits: usize,
     /// Mean wall time of the laser stage per step, s.
     pub seconds_per_step: f64,
 }
@@ -346,6 +348,7 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
                     incidences: r.hits,
                     capped: r.capped,
                     degenerate_normals: r.degenerate,
+                    thin_splits: r.split,
                     seconds_per_step: secs / (sim.state.step.max(1) as f64),
                 }
             },

@@ -26,7 +26,9 @@
 //!   centres — any cell with α′ ≥ 1/2 whose normal faces the ray; cells with α′ < 1/2 and no
 //!   neighbour (3×3×3) with α′ ≥ 1/2 are debris the grid does not resolve and are passed by,
 //!   and a qualifying cell with α′ < 1/2 yields to a cell with α′ ≥ 1/2 and a facing normal
-//!   among the next two along the ray; a ray that reaches the inside of the metal
+//!   among the next two along the ray; one with no cell of α′ ≥ 1/2 among them is a thin
+//!   cell that takes only its share of the ray (Eq. 12 along the reflected ray: the k-th
+//!   thin cell max(α′_k − max_{j<k} α′_j, 0) of it) while the rest goes on; a ray that reaches the inside of the metal
 //!   (α′ ≥ 1/2, |∇α′| = 0) without either meets the last cell with metal and a normal that it
 //!   crossed (cos θ = |n · v|, as the paper defines θ);
 //! - the cuboid is 25 µm long; its cells are those with 0 ≤ l_p ≤ 25 µm and d_v < ΔL; the
@@ -50,6 +52,8 @@ use rayon::prelude::*;
 pub const CUBOID_LENGTH: f64 = 25e-6;
 /// Hard cap on the reflections of one ray.
 pub const MAX_BOUNCES: usize = 100;
+/// Hard cap on the pieces one ray of the beam is split into at thin cells.
+pub const MAX_PIECES: usize = 1000;
 /// Cells with a metal fraction at or below this are gas for the tracer.
 const METAL_MIN: f64 = 1e-6;
 
@@ -81,6 +85,8 @@ pub struct RayStats {
     pub capped: usize,
     /// Incidences at a cell with |∇α′_1| ≈ 0 (normal taken along the ray).
     pub degenerate: usize,
+    /// Pieces split off reflected rays at thin cells.
+    pub split: usize,
 }
 
 /// One straight piece of a ray, for inspection (rays_NNNN.vtp).
@@ -131,6 +137,8 @@ pub fn refracted(v: [f64; 3], n: [f64; 3], cos_theta: f64, e: f64) -> [f64; 3] {
 struct Scratch {
     /// Cuboid cells: (l_p in cells, memory index, C_e, α′).
     cuboid: Vec<(f64, usize, f64, f64)>,
+    /// Pieces of the current ray waiting for their incidence.
+    pieces: Vec<Piece>,
 }
 
 /// The tracer's view of the grid.
@@ -147,12 +155,45 @@ struct Tracer<'a> {
     gamma_h: f64,
 }
 
-/// Outcome of marching a reflected ray.
+/// Outcome of one look along a reflected ray.
 enum March {
-    Hit { cell: [isize; 3], normal: Option<[f64; 3]> },
+    /// The next incident cell: the ray meets the surface there with all that is left of it.
+    Hit {
+        cell: [isize; 3],
+        normal: Option<[f64; 3]>,
+    },
+    /// A thin interface cell (α′ < 1/2, facing normal, within ΔL/2 of the ray, and no cell
+    /// with half metal or more right behind it along the ray): it intercepts part of the ray
+    /// (Eq. 12 along the reflected ray) and the walk goes on behind it.
+    Thin {
+        cell: [isize; 3],
+        normal: Option<[f64; 3]>,
+        alpha: f64,
+    },
     Escaped,
     Capped,
 }
+
+/// A reflected ray's cell-by-cell traversal (Amanatides & Woo), resumable after a thin cell.
+#[derive(Clone, Copy)]
+struct Walk {
+    /// The cell the ray left (its centre is on the ray).
+    start: [isize; 3],
+    d: [f64; 3],
+    /// Current cell, unwrapped.
+    cell: [isize; 3],
+    step: [isize; 3],
+    t_max: [f64; 3],
+    t_delta: [f64; 3],
+    /// The last cell with metal crossed, and its normal if known (the fallback incidence).
+    last: Option<([isize; 3], Option<[f64; 3]>)>,
+    /// A qualifying cell below half metal, held while the next LOOK_AHEAD cells are looked
+    /// at: (cell, normal, its α′, cells left to look at, the traversal just behind it).
+    pending: Option<([isize; 3], Option<[f64; 3]>, f64, usize, [isize; 3], [f64; 3])>,
+}
+
+/// One piece of a ray waiting for its incidence: (cell, direction, power W, normal, bounces).
+type Piece = ([isize; 3], [f64; 3], f64, Option<[f64; 3]>, usize);
 
 impl Tracer<'_> {
     #[inline]
@@ -285,58 +326,78 @@ impl Tracer<'_> {
         Some(c)
     }
 
-    /// Marches the reflected ray from the centre of cell `start` along `d` (unit) to the next
-    /// incident cell (step 2), Amanatides & Woo's traversal.
-    fn march(&self, start: [isize; 3], d: [f64; 3]) -> March {
-        let mut cell = start; // unwrapped
-        let mut step = [0isize; 3];
-        let mut t_max = [f64::INFINITY; 3];
-        let mut t_delta = [f64::INFINITY; 3];
-        let mut last: Option<([isize; 3], Option<[f64; 3]>)> = None;
-        // a qualifying cell below half metal, held while the next LOOK_AHEAD cells are looked at
-        let mut pending: Option<([isize; 3], Option<[f64; 3]>, usize)> = None;
+    /// Starts the walk of the reflected ray from the centre of cell `start` along `d` (unit).
+    fn walk(&self, start: [isize; 3], d: [f64; 3]) -> Walk {
+        let mut w =
+            Walk { start, d, cell: start, step: [0; 3], t_max: [f64::INFINITY; 3], t_delta: [f64::INFINITY; 3], last: None, pending: None };
         for a in 0..3 {
             if d[a] > 1e-12 {
-                step[a] = 1;
-                t_delta[a] = 1.0 / d[a];
-                t_max[a] = 0.5 * t_delta[a];
+                w.step[a] = 1;
+                w.t_delta[a] = 1.0 / d[a];
+                w.t_max[a] = 0.5 * w.t_delta[a];
             } else if d[a] < -1e-12 {
-                step[a] = -1;
-                t_delta[a] = -1.0 / d[a];
-                t_max[a] = 0.5 * t_delta[a];
+                w.step[a] = -1;
+                w.t_delta[a] = -1.0 / d[a];
+                w.t_max[a] = 0.5 * w.t_delta[a];
             }
         }
+        w
+    }
+
+    /// Walks the reflected ray on to its next incident cell (step 2): the first cell with
+    /// metal whose normal faces the ray within ΔL/2 of it, or a thin cell on the way. After
+    /// a thin cell the walk resumes right behind it.
+    fn next_incidence(&self, w: &mut Walk) -> March {
+        let d = w.d;
         loop {
-            let a = if t_max[0] <= t_max[1] && t_max[0] <= t_max[2] {
+            let a = if w.t_max[0] <= w.t_max[1] && w.t_max[0] <= w.t_max[2] {
                 0
-            } else if t_max[1] <= t_max[2] {
+            } else if w.t_max[1] <= w.t_max[2] {
                 1
             } else {
                 2
             };
-            if !(t_max[a] <= self.max_march) {
-                return pending.map_or(March::Capped, |(cell, normal, _)| March::Hit { cell, normal });
-            }
-            cell[a] += step[a];
-            t_max[a] += t_delta[a];
-            let Some(c) = self.wrap(cell) else {
-                return pending.map_or(March::Escaped, |(cell, normal, _)| March::Hit { cell, normal });
+            let next = if w.t_max[a] <= self.max_march {
+                w.cell[a] += w.step[a];
+                w.t_max[a] += w.t_delta[a];
+                self.wrap(w.cell).ok_or(March::Escaped)
+            } else {
+                Err(March::Capped)
             };
-            if let Some((pc, pn, left)) = pending {
+            let c = match next {
+                Ok(c) => c,
+                // a held thin cell is met before the ray leaves; the walk comes back here
+                Err(end) => {
+                    return match w.pending.take() {
+                        Some((pc, pn, pa, _, cell, t_max)) => {
+                            (w.cell, w.t_max) = (cell, t_max);
+                            March::Thin { cell: pc, normal: pn, alpha: pa }
+                        }
+                        None => end,
+                    };
+                }
+            };
+            let alpha = self.alpha(self.index(c));
+            if let Some((pc, pn, pa, left, cell, t_max)) = w.pending {
                 // a candidate below half metal was met: a cell with half metal or more and a
-                // facing normal right behind it along the ray takes the ray instead
-                if self.alpha(self.index(c)) >= 0.5 {
+                // facing normal right behind it along the ray takes the ray instead; one
+                // without a facing normal makes the candidate the surface the ray meets
+                if alpha >= 0.5 {
+                    w.pending = None;
                     if let Some(n) = self.normal(c).filter(|n| dot(d, *n) > 0.0) {
                         return March::Hit { cell: c, normal: Some(n) };
                     }
-                }
-                if left <= 1 || self.alpha(self.index(c)) >= 0.5 {
                     return March::Hit { cell: pc, normal: pn };
                 }
-                pending = Some((pc, pn, left - 1));
+                if left <= 1 {
+                    // nothing substantive behind it: a thin interface the ray crosses
+                    w.pending = None;
+                    (w.cell, w.t_max) = (cell, t_max);
+                    return March::Thin { cell: pc, normal: pn, alpha: pa };
+                }
+                w.pending = Some((pc, pn, pa, left - 1, cell, t_max));
                 continue;
             }
-            let alpha = self.alpha(self.index(c));
             if alpha <= METAL_MIN {
                 continue;
             }
@@ -344,30 +405,43 @@ impl Tracer<'_> {
                 // metal debris the grid does not resolve: the ray passes it by
                 continue;
             }
-            let w = [(cell[0] - start[0]) as f64, (cell[1] - start[1]) as f64, (cell[2] - start[2]) as f64];
-            let s = dot(w, d);
-            let d_r2 = (dot(w, w) - s * s).max(0.0);
+            let off = [(w.cell[0] - w.start[0]) as f64, (w.cell[1] - w.start[1]) as f64, (w.cell[2] - w.start[2]) as f64];
+            let s = dot(off, d);
+            let d_r2 = (dot(off, off) - s * s).max(0.0);
             if d_r2 >= 0.25 && alpha < 0.5 {
                 // cannot be the next incident cell: its normal is needed only as a fallback
-                last = Some((c, None));
+                w.last = Some((c, None));
                 continue;
             }
             let normal = self.normal(c);
             match normal {
-                Some(n) if dot(d, n) > 0.0 && alpha < 0.5 => pending = Some((c, normal, LOOK_AHEAD)),
+                Some(n) if dot(d, n) > 0.0 && alpha < 0.5 => w.pending = Some((c, normal, alpha, LOOK_AHEAD, w.cell, w.t_max)),
                 Some(n) if dot(d, n) > 0.0 => return March::Hit { cell: c, normal },
-                Some(n) => last = Some((c, Some(n))),
+                Some(n) => w.last = Some((c, Some(n))),
                 // inside the metal without having met a cell that qualifies (a grazing ray
                 // through noisy normals): it meets the surface at the last cell with metal it
                 // crossed, or here at normal incidence if it crossed none with a normal
                 None if alpha >= 0.5 => {
-                    let back = last.and_then(|(lc, ln)| ln.or_else(|| self.normal(lc)).map(|n| (lc, n)));
+                    let back = w.last.and_then(|(lc, ln)| ln.or_else(|| self.normal(lc)).map(|n| (lc, n)));
                     return match back {
                         Some((lc, ln)) => March::Hit { cell: lc, normal: Some(ln) },
                         None => March::Hit { cell: c, normal: None },
                     };
                 }
                 None => {}
+            }
+        }
+    }
+
+    /// Marches the reflected ray from the centre of cell `start` along `d` (unit) to its next
+    /// incident cell with all of its power, passing thin cells by (for tests of the walk).
+    #[cfg(test)]
+    fn march(&self, start: [isize; 3], d: [f64; 3]) -> March {
+        let mut w = self.walk(start, d);
+        loop {
+            match self.next_incidence(&mut w) {
+                March::Thin { .. } => continue,
+                m => return m,
             }
         }
     }
@@ -449,6 +523,11 @@ impl Tracer<'_> {
 
     /// Traces one ray of power `p0` (W) entering cell `start` along `v0` (steps 2–5). Returns
     /// (escaped, residual) power; deposits go to `out`.
+    ///
+    /// A reflected ray that crosses thin cells (March::Thin) is split as Eq. 12 splits the
+    /// beam over a column: the k-th thin cell intercepts max(α′_k − max_{j<k} α′_j, 0) of the
+    /// reflected power, and the surface the ray then meets takes what is left, 1 − max_j α′_j.
+    /// Every piece is followed like a ray of its own (to the threshold of `p0`).
     #[allow(clippy::too_many_arguments)]
     fn trace_ray(
         &self,
@@ -460,10 +539,18 @@ impl Tracer<'_> {
         out: &mut Vec<(usize, f64)>,
         mut segments: Option<&mut Vec<Segment>>,
     ) -> (f64, f64) {
-        let (mut cell, mut v, mut p) = (start, v0, p0);
-        let mut normal = self.normal(cell);
         let center = |c: [isize; 3]| self.grid.center(c[0] as usize, c[1] as usize, c[2] as usize);
-        for _ in 0..MAX_BOUNCES {
+        let (mut escaped, mut residual) = (0.0, 0.0);
+        let mut pieces = std::mem::take(&mut scratch.pieces);
+        pieces.clear();
+        pieces.push((start, v0, p0, self.normal(start), 0));
+        let mut launched = 1usize;
+        while let Some((cell, v, p, normal, bounces)) = pieces.pop() {
+            if bounces >= MAX_BOUNCES {
+                stats.capped += 1;
+                residual += p;
+                continue;
+            }
             stats.hits += 1;
             // Eq. 7, oriented along the ray so that cos θ = |n · v_I| ≥ 0
             let n = match normal {
@@ -483,47 +570,74 @@ impl Tracer<'_> {
             self.penetrate(cell, v_t, q_t, scratch, out);
             // Eq. 8
             let v_r = normalized([v[0] - 2.0 * cos_theta * n[0], v[1] - 2.0 * cos_theta * n[1], v[2] - 2.0 * cos_theta * n[2]]);
-            p = q_r;
-            if !(p >= self.optics.threshold * p0) {
-                return (0.0, p.max(0.0));
+            if !(q_r >= self.optics.threshold * p0) {
+                residual += q_r.max(0.0);
+                continue;
             }
-            let m = self.march(cell, v_r);
-            if let Some(seg) = segments.as_deref_mut() {
-                let from = center(cell);
-                let to = match m {
-                    March::Hit { cell: c, .. } => center(c),
-                    _ => {
-                        let l = 2.0 * self.grid.cell * (self.n[0] + self.n[1] + self.n[2]) as f64;
-                        let b = self.grid.bounds();
-                        // clip to the domain box
-                        let mut t = l;
-                        for a in 0..3 {
-                            if v_r[a] > 0.0 {
-                                t = t.min((b[a][1] - from[a]) / v_r[a]);
-                            } else if v_r[a] < 0.0 {
-                                t = t.min((b[a][0] - from[a]) / v_r[a]);
-                            }
-                        }
-                        [from[0] + t * v_r[0], from[1] + t * v_r[1], from[2] + t * v_r[2]]
-                    }
+            let mut walk = self.walk(cell, v_r);
+            // the largest α′ of the thin cells crossed so far (Eq. 12's max over the cells above)
+            let mut intercepted: f64 = 0.0;
+            loop {
+                let m = self.next_incidence(&mut walk);
+                let (to, power) = match m {
+                    March::Thin { cell: c, alpha, .. } => (Some(c), q_r * (alpha - intercepted).max(0.0)),
+                    March::Hit { cell: c, .. } => (Some(c), q_r * (1.0 - intercepted)),
+                    March::Escaped | March::Capped => (None, q_r * (1.0 - intercepted)),
                 };
-                seg.push(Segment { from, to, power: p });
-            }
-            match m {
-                March::Hit { cell: c, normal: nj } => {
-                    cell = c;
-                    normal = nj;
-                    v = v_r;
+                if let Some(seg) = segments.as_deref_mut().filter(|_| power > 0.0) {
+                    let from = center(cell);
+                    let to = to.map_or_else(|| self.exit_point(from, v_r), center);
+                    seg.push(Segment { from, to, power });
                 }
-                March::Escaped => return (p, 0.0),
-                March::Capped => {
-                    stats.capped += 1;
-                    return (0.0, p);
+                match m {
+                    March::Thin { cell: c, normal: nj, alpha } => {
+                        if power <= 0.0 {
+                            continue;
+                        }
+                        intercepted = alpha;
+                        if launched >= MAX_PIECES {
+                            stats.capped += 1;
+                            residual += power;
+                            continue;
+                        }
+                        stats.split += 1;
+                        launched += 1;
+                        pieces.push((c, v_r, power, nj, bounces + 1));
+                    }
+                    March::Hit { cell: c, normal: nj } => {
+                        pieces.push((c, v_r, power, nj, bounces + 1));
+                        launched += 1;
+                        break;
+                    }
+                    March::Escaped => {
+                        escaped += power;
+                        break;
+                    }
+                    March::Capped => {
+                        stats.capped += 1;
+                        residual += power;
+                        break;
+                    }
                 }
             }
         }
-        stats.capped += 1;
-        (0.0, p)
+        scratch.pieces = pieces;
+        (escaped, residual)
+    }
+
+    /// Where a ray from `from` (m) along `v` leaves the domain box (for rays_NNNN.vtp).
+    fn exit_point(&self, from: [f64; 3], v: [f64; 3]) -> [f64; 3] {
+        let l = 2.0 * self.grid.cell * (self.n[0] + self.n[1] + self.n[2]) as f64;
+        let b = self.grid.bounds();
+        let mut t = l;
+        for a in 0..3 {
+            if v[a] > 0.0 {
+                t = t.min((b[a][1] - from[a]) / v[a]);
+            } else if v[a] < 0.0 {
+                t = t.min((b[a][0] - from[a]) / v[a]);
+            }
+        }
+        [from[0] + t * v[0], from[1] + t * v[1], from[2] + t * v[2]]
     }
 }
 
@@ -631,6 +745,7 @@ pub fn trace(
         stats.hits += st.hits;
         stats.capped += st.capped;
         stats.degenerate += st.degenerate;
+        stats.split += st.split;
     }
     (power, stats)
 }
@@ -740,6 +855,51 @@ mod tests {
             March::Hit { cell, .. } => assert_eq!(cell, [5, 5, 2]),
             _ => panic!("the ray missed the plate"),
         }
+    }
+
+    /// A reflected ray crossing a thin cell (α′ = 0.2, beside a blob with more than half metal,
+    /// so not debris, and nothing substantive behind it along the ray) leaves 0.2 of itself
+    /// there (Eq. 12 along the ray) and goes on with the rest; the whole ray used to end in
+    /// the thin cell, whose small heat capacity then ran to 1e5 K in the 3D keyhole.
+    #[test]
+    fn thin_cells_intercept_their_share_of_a_reflected_ray() {
+        let h = 5e-6;
+        // plate k ≤ 2; the thin cell on the axis at k = 6, the blob diagonally above it
+        let (g, mut a) = plate([11, 11, 14], h, 3, 0.0);
+        a[g.idx(5, 5, 6)] = 0.2;
+        a[g.idx(6, 5, 7)] = 0.6;
+        g.fill_zero_gradient_halos(&mut a);
+        let s = g.stride();
+        let tracer = Tracer {
+            grid: &g,
+            metal: &a,
+            optics: optics(),
+            n: [11, 11, 14],
+            stride: [s[0] as isize, s[1] as isize, s[2] as isize],
+            cuboid_cells: CUBOID_LENGTH / h,
+            max_march: 100.0,
+            gamma_h: 1.92e5 * h,
+        };
+        let up = [0.0, 0.0, 1.0];
+        assert!(!tracer.is_debris([5, 5, 6]));
+        let mut w = tracer.walk([5, 5, 2], up);
+        match tracer.next_incidence(&mut w) {
+            March::Thin { cell, alpha, .. } => assert_eq!((cell, alpha), ([5, 5, 6], 0.2)),
+            _ => panic!("the ray did not meet the thin cell"),
+        }
+        assert!(matches!(tracer.next_incidence(&mut w), March::Escaped), "nothing else is on the way up");
+        // the whole trace: normal incidence on the plate, the reflection goes straight up
+        let (mut stats, mut scratch, mut out) = (RayStats::default(), Scratch::default(), Vec::new());
+        let p0 = 1.0;
+        let (escaped, residual) = tracer.trace_ray([5, 5, 2], [0.0, 0.0, -1.0], p0, &mut stats, &mut scratch, &mut out, None);
+        let absorbed: f64 = out.iter().map(|&(_, q)| q).sum();
+        let direct = fresnel_absorptivity(1.0, 0.2) * p0;
+        let q_r = p0 - direct;
+        assert_eq!(stats.split, 1);
+        assert!((absorbed + escaped + residual - p0).abs() < 1e-12);
+        // 0.8 of the reflection escapes past the thin cell; the piece it keeps is 0.2 of it
+        assert!(escaped >= 0.8 * q_r - 1e-12 && escaped <= q_r, "{escaped} of {q_r}");
+        assert!(absorbed - direct <= 0.2 * q_r + 1e-12 && absorbed > direct, "{absorbed}");
     }
 
     #[test]
