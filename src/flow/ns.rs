@@ -516,6 +516,36 @@ impl FlowSolver {
         (normal, total)
     }
 
+    /// The net recoil force on the metal, N: Σ over the faces of p_r ∇G(α₁) (Eq. 20, fourth
+    /// term) times the cell volume, as the surface force adds it. A diagnostic.
+    pub(crate) fn net_recoil_force(&self, metal: &[f64]) -> [f64; 3] {
+        let Some(pr) = self.recoil.as_ref() else { return [0.0; 3] };
+        let (rm, rg) = (self.props.density[0], self.props.density[1]);
+        let g_of = |a: f64| 2.0 / (rm + rg) * (rg * a + 0.5 * (rm - rg) * a * a);
+        let (n, s, h) = (self.grid.n, self.grid.stride(), self.grid.cell);
+        let mut total = [0.0; 3];
+        for (a, sum) in total.iter_mut().enumerate() {
+            if n[a] == 1 {
+                continue;
+            }
+            for k in 0..n[2] {
+                for j in 0..n[1] {
+                    for i in 0..n[0] {
+                        let ijk = [i, j, k];
+                        if ijk[a] == 0 && !self.grid.periodic[a] {
+                            continue;
+                        }
+                        let c = self.grid.idx(i, j, k);
+                        let l = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
+                        *sum += 0.5 * (pr[l] + pr[c]) * (g_of(metal[c]) - g_of(metal[l])) / h;
+                    }
+                }
+            }
+            *sum *= h * h * h;
+        }
+        total
+    }
+
     /// Surface-tension force per unit volume on the faces, N/m³.
     fn surface_tension(&mut self, metal: &[f64]) {
         let sigma = self.props.surface_tension;

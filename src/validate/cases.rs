@@ -1530,6 +1530,134 @@ plots = false
     .to_string()
 }
 
+/// Radius of the groove of [`evaporation_groove_case`], m.
+const GROOVE_RADIUS: f64 = 30e-6;
+
+/// [`evaporation_flat_case`] with a groove of radius 30 µm (a half cylinder along y, its axis
+/// in the plate top at x = 50 µm): a curved evaporating surface at a uniform 3300 K, for
+/// 0.2 µs only — the uniform recoil is balanced by the pressure, but the groove's capillary
+/// pressure and the vapour's converging reaction deform it within microseconds (by 2 µs a
+/// metal spike rises from its bottom at 5 µm cells, adding 17 % to the surface).
+pub fn evaporation_groove_case() -> String {
+    evaporation_flat_case()
+        .replace("title = \"evaporation of a flat surface\"", "title = \"evaporation of a grooved surface\"")
+        .replace("end = 2e-6\nmax_dt = 4e-8\noutput_every = 1e-6", "end = 2e-7\nmax_dt = 1e-8\noutput_every = 1e-7")
+        + &format!(
+            r#"
+[[initial.region]]
+shape = "cylinder"
+center = [5e-5, 0.0, 1e-4]
+axis = [0.0, 1.0, 0.0]
+radius = {GROOVE_RADIUS:e}
+height = 5e-6
+phase = "gas"
+"#
+        )
+}
+
+/// The grooved surface of [`evaporation_groove_case`]: the mass loss rate against Eq. 19 over
+/// the true surface (flat part plus half circle, per unit depth 100 − 60 + 30π µm), and Eq. 3's
+/// momentum balance on a curved surface. At a uniform p_r the recoil on the metal telescopes
+/// to −p_r times the footprint along z (Σ of ΔG along each column) whatever the shape; the
+/// reaction on the generated vapour is the model's Σ p_r A_i n_i over the V cells, which is
+/// the footprint only if the cells' areas and normals add up as the surface's do
+/// (∮ n dA over the surface = the footprint).
+fn evaporation_groove(out: &mut Outcome) -> Result<(), String> {
+    let name = "evaporation-flat";
+    let setup = load_str(&evaporation_groove_case(), name).map_err(|e| format!("{name} (groove): {e}"))?;
+    let mut sim = Simulation::new(setup);
+    let (rows, _) = drive_recording(name, &mut sim, |s| (s.state.time, s.state.evaporated_volume, s.metrics()))?;
+    let m = &sim.setup.metal;
+    let p0 = sim.setup.case.boundaries.ambient_pressure;
+    let t = 3300.0;
+    let (lv, molar, t_lv, r) = (m.latent_heat_vaporization, m.molar_mass, m.boiling, 8.314_462_618);
+    let flux = 0.54 * p0 * (molar / (2.0 * std::f64::consts::PI * r * t)).sqrt() * (lv * molar * (t - t_lv) / (r * t * t_lv)).exp();
+    let g = sim.setup.grid.clone();
+    let depth = g.n[1] as f64 * g.cell;
+    let footprint = g.n[0] as f64 * g.cell * depth;
+    let surface = (g.n[0] as f64 * g.cell - 2.0 * GROOVE_RADIUS + std::f64::consts::PI * GROOVE_RADIUS) * depth;
+    let ev = sim.evaporation.as_ref().ok_or("evaporation-flat: evaporation is off")?;
+    let rho_metal = ev.params.metal_density;
+    let (t1, v1, _) = rows[rows.len() - 2];
+    let (t2, v2, last) = rows[rows.len() - 1];
+    let rate = (v2 - v1) * rho_metal / (t2 - t1);
+    out.checks.push(Check::relative(
+        name,
+        "grooved surface: metal mass loss rate against Eq. 19 over the true surface",
+        "kg/s",
+        flux * surface,
+        rate,
+        // the cells' interface areas A_i are exact for planes; on this curve (R/h = 6) with
+        // its two right-angled rims they add up to 2.5 % less than the true surface
+        0.05,
+    ));
+    out.checks.push(Check::bound(
+        name,
+        "grooved surface: metal + vapour mass",
+        "1",
+        0.0,
+        last.mass_error_vapor,
+        last.mass_error_vapor.abs(),
+        1e-3,
+    ));
+    let vol = g.cell_volume();
+    let on_vapor = [0, 2].map(|a| (0..g.len()).map(|c| ev.vapor_force[a][c]).sum::<f64>() * vol);
+    let p_r = m.recoil_pressure(t, p0);
+    let metal_now = sim.state.metal.clone();
+    let mut flow = sim.flow.take().ok_or("evaporation-flat: no flow solver")?;
+    let (with_capillary, _) = flow.net_surface_force(&metal_now);
+    let on_metal = flow.net_recoil_force(&metal_now);
+    sim.flow = Some(flow);
+    let reaction = on_vapor[1] / (p_r * footprint);
+    out.checks.push(Check::relative(
+        name,
+        "grooved surface: reaction on the vapour (Eq. 3) along z, / p_r × footprint",
+        "1",
+        1.0,
+        reaction,
+        0.02,
+    ));
+    let sideways = on_vapor[0] / (p_r * footprint);
+    out.checks.push(Check::bound(
+        name,
+        "grooved surface: reaction on the vapour across the groove (x), / p_r × footprint",
+        "1",
+        0.0,
+        sideways,
+        sideways.abs(),
+        1e-6,
+    ));
+    let imbalance = (on_metal[2] + on_vapor[1]) / (p_r * footprint);
+    out.checks.push(Check::bound(
+        name,
+        "grooved surface: recoil on the metal + reaction on the vapour (Eq. 3), / p_r × footprint",
+        "1",
+        0.0,
+        imbalance,
+        imbalance.abs(),
+        0.02,
+    ));
+    out.notes.push(format!(
+        "Grooved surface (radius {:.0} µm): surface {:.4e} m² against footprint {footprint:.4e} m²; evaporated {:.4e} kg in {} steps; \
+         recoil on the metal {:.6e} N (x {:.2e} N), with the capillary force {:.6e} N; reaction on the vapour {:.6e} N (x {:.2e} N); p_r × footprint {:.6e} N; \
+         regions V/IV/III: {}/{}/{} cells",
+        GROOVE_RADIUS * 1e6,
+        surface,
+        last.evaporated_mass_kg,
+        sim.state.step,
+        on_metal[2],
+        on_metal[0],
+        with_capillary[2],
+        on_vapor[1],
+        on_vapor[0],
+        p_r * footprint,
+        ev.report.vaporized_cells,
+        ev.report.inner_boundary_cells,
+        ev.report.generated_vapor_cells
+    ));
+    Ok(())
+}
+
 /// The flat surface of [`evaporation_flat_case`]: the metal's mass loss rate against Eq. 19
 /// (j(T) per unit surface), metal + vapour mass, the Stefan flow above the surface
 /// U = j (1/ρ_v − 1/ρ₁) (the volume the vapour adds), the temperature staying uniform and
@@ -1615,6 +1743,7 @@ fn evaporation_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
         ev.report.inner_boundary_cells,
         ev.report.generated_vapor_cells
     ));
+    evaporation_groove(&mut out)?;
     Ok(out)
 }
 
