@@ -93,9 +93,9 @@ pub struct RunSummary {
     pub outflow_volume_m3: [f64; 2],
     /// Metal volume evaporated and vapour volume it formed since t = 0, m³ (Eqs. 2, 19).
     pub evaporated_volume_m3: [f64; 2],
-    /// Metal volume kept in place because its vapour found no room in its vapour cell, m³
-    /// (evaporation held back, mass conserved).
-    pub evaporation_held_back_m3: f64,
+    /// Metal and vapour volume clipped by the VOF schemes' last-resort bounding since t = 0,
+    /// m³ (positive: added); part of the mass errors.
+    pub clipped_volume_m3: [f64; 2],
     /// The energy budget since t = 0, J: initial enthalpy, laser energy incident and
     /// absorbed, surface losses (convection, radiation, evaporative cooling), net conduction
     /// in through fixed-temperature faces, enthalpy out through open faces, the evaporated
@@ -340,7 +340,7 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         step_retries: sim.totals.retries,
         outflow_volume_m3: sim.state.outflow_volume,
         evaporated_volume_m3: [sim.state.evaporated_volume, sim.state.vapor_formed_volume],
-        evaporation_held_back_m3: sim.state.held_back_volume,
+        clipped_volume_m3: sim.state.clipped_volume,
         energy_budget_j: sim.state.budget,
         warnings: sim.setup.warnings.clone(),
         ray_tracing: sim.setup.laser.as_ref().filter(|l| matches!(l.beam.absorption, crate::laser::SurfaceAbsorption::RayTracing(_))).map(

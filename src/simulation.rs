@@ -50,7 +50,8 @@ pub struct MovingFields {
     pub pressure: Vec<f64>,
     pub flux: [Vec<f64>; 3],
     pub outflow_volume: [f64; 2],
-    pub evaporated: [f64; 3],
+    pub evaporated: [f64; 2],
+    pub clipped: [f64; 2],
 }
 
 impl MovingFields {
@@ -63,7 +64,8 @@ impl MovingFields {
             pressure: s.pressure.clone(),
             flux: s.flux.clone(),
             outflow_volume: s.outflow_volume,
-            evaporated: [s.evaporated_volume, s.vapor_formed_volume, s.held_back_volume],
+            evaporated: [s.evaporated_volume, s.vapor_formed_volume],
+            clipped: s.clipped_volume,
         }
     }
 
@@ -74,7 +76,8 @@ impl MovingFields {
         self.vapor.copy_from_slice(&s.vapor);
         self.pressure.copy_from_slice(&s.pressure);
         self.outflow_volume = s.outflow_volume;
-        self.evaporated = [s.evaporated_volume, s.vapor_formed_volume, s.held_back_volume];
+        self.evaporated = [s.evaporated_volume, s.vapor_formed_volume];
+        self.clipped = s.clipped_volume;
         for a in 0..3 {
             self.velocity[a].copy_from_slice(&s.velocity[a]);
             self.flux[a].copy_from_slice(&s.flux[a]);
@@ -87,7 +90,8 @@ impl MovingFields {
         s.vapor.copy_from_slice(&self.vapor);
         s.pressure.copy_from_slice(&self.pressure);
         s.outflow_volume = self.outflow_volume;
-        [s.evaporated_volume, s.vapor_formed_volume, s.held_back_volume] = self.evaporated;
+        [s.evaporated_volume, s.vapor_formed_volume] = self.evaporated;
+        s.clipped_volume = self.clipped;
         for a in 0..3 {
             s.velocity[a].copy_from_slice(&self.velocity[a]);
             s.flux[a].copy_from_slice(&self.flux[a]);

@@ -96,9 +96,9 @@ pub struct State {
     /// Metal volume removed by evaporation and vapour volume it formed since t = 0, m³.
     pub evaporated_volume: f64,
     pub vapor_formed_volume: f64,
-    /// Metal volume that stayed because its vapour found no room in its vapour cell since
-    /// t = 0, m³ (evaporation held back; see `vof::VofReport::metal_held_back`).
-    pub held_back_volume: f64,
+    /// Metal and vapour volume the VOF schemes' last-resort bounding clipped since t = 0, m³
+    /// (positive: added; part of the mass errors).
+    pub clipped_volume: [f64; 2],
 }
 
 impl State {
@@ -150,7 +150,7 @@ impl State {
             outflow_volume: [0.0; 2],
             evaporated_volume: 0.0,
             vapor_formed_volume: 0.0,
-            held_back_volume: 0.0,
+            clipped_volume: [0.0; 2],
             temperature,
             metal,
             gas,

@@ -131,7 +131,8 @@ impl Simulation {
             s.outflow_volume[1] += self.comm.sum(self.last_vof.vapor_outflow);
             s.evaporated_volume += self.comm.sum(self.last_vof.metal_evaporated);
             s.vapor_formed_volume += self.comm.sum(self.last_vof.vapor_formed);
-            s.held_back_volume += self.comm.sum(self.last_vof.metal_held_back);
+            s.clipped_volume[0] += self.comm.sum(self.last_vof.metal_clipped);
+            s.clipped_volume[1] += self.comm.sum(self.last_vof.vapor_clipped);
             self.timers.add("advection", clock);
             self.advect_energy(dt);
             // (7) Properties (Eq. 1) from the new fractions and temperatures.

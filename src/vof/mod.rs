@@ -44,9 +44,6 @@ pub struct VofReport {
     /// ṁ_i/ρ_i sources).
     pub metal_evaporated: f64,
     pub vapor_formed: f64,
-    /// Metal volume left in place because the vapour it would have formed found no room in
-    /// its vapour cell (evaporation held back, mass kept), m³.
-    pub metal_held_back: f64,
 }
 
 /// The mass transfer of evaporation over a step (Eq. 18's sources ṁ_i/ρ_i), on the cells
@@ -74,10 +71,6 @@ pub struct Vof {
     /// The fractions the last step's mass transfer changed: (cell, metal fraction removed,
     /// vapour fraction added).
     pub transfer: Vec<(usize, f64, f64)>,
-    /// The metal fraction each evaporation unit removed this step, with the slots of its
-    /// metal and vapour cells in `transfer`: (slot of the metal cell, slot of the vapour
-    /// cell, fraction removed).
-    unit_removed: Vec<(usize, usize, f64)>,
 }
 
 impl Vof {
@@ -90,7 +83,6 @@ impl Vof {
             face_volumes: None,
             vapor_faces_zero: true,
             transfer: Vec::new(),
-            unit_removed: Vec::new(),
         }
     }
 
@@ -115,7 +107,6 @@ impl Vof {
         transfer: Option<&MassTransfer>,
     ) -> VofReport {
         self.transfer.clear();
-        self.unit_removed.clear();
         let courant = isoadvector::courant(grid, flux, dt);
         // §2.6 step (6): the metal's scheme by its own Courant number, that of the cells
         // that hold metal; the fast vapour elsewhere and the crumbs it carries do not count
@@ -160,22 +151,17 @@ impl Vof {
                 }
                 metal[i] -= removed;
                 report.metal_evaporated += removed * vol;
-                let mut slots = [0; 2];
-                for (n, (c, dm, dv)) in [(i, removed, 0.0), (k, 0.0, removed * t.metal_density / t.vapor_density)].into_iter().enumerate() {
+                for (c, dm, dv) in [(i, removed, 0.0), (k, 0.0, removed * t.metal_density / t.vapor_density)] {
                     let at = *slot.entry(c).or_insert_with(|| {
                         self.transfer.push((c, 0.0, 0.0));
                         self.transfer.len() - 1
                     });
                     self.transfer[at].1 += dm;
                     self.transfer[at].2 += dv;
-                    slots[n] = at;
                 }
-                self.unit_removed.push((slots[0], slots[1], removed));
             }
             grid.fill_zero_gradient_halos(metal);
         }
-        // the vapour fraction each transfer cell is to receive, before the room is known
-        let wanted: Vec<f64> = self.transfer.iter().map(|e| e.2).collect();
         let mut sources_applied = false;
         // the vapour: only where there is some
         let any_vapor = grid.max(vapor) > 0.0 || !self.transfer.is_empty();
@@ -204,8 +190,7 @@ impl Vof {
                 let r = self.mules.step(grid, vapor, flux, dt, Some(&self.upper), faces.as_mut().map(|f| &mut f[1]), &mut sources);
                 report.vapor_clipped = r.clipped_volume;
                 report.vapor_outflow = r.outflow_volume;
-                for (entry, &(_, rate, added)) in self.transfer.iter_mut().zip(&sources) {
-                    report.vapor_clipped += (rate * dt - added) * grid.cell_volume();
+                for (entry, &(_, _, added)) in self.transfer.iter_mut().zip(&sources) {
                     report.vapor_formed += added * grid.cell_volume();
                     entry.2 = added;
                 }
@@ -216,46 +201,20 @@ impl Vof {
                 a.iter_mut().for_each(|v| *v = 0.0);
             }
         }
-        // the vapour formed (Eq. 18, ṁ₂/ρ₂), within the space the metal leaves (MULES
-        // adds it within its sub-steps)
+        // the vapour formed (Eq. 18, ṁ₂/ρ₂) (MULES adds it within its sub-steps); what does
+        // not fit in its cell (full of vapour already) goes on to the neighbours with room
         if !self.transfer.is_empty() && !sources_applied {
-            for entry in &mut self.transfer {
+            let mut overfull = false;
+            for entry in &self.transfer {
                 let c = entry.0;
-                let room = (1.0 - metal[c] - vapor[c]).max(0.0);
-                let added = entry.2.min(room);
-                report.vapor_clipped += (entry.2 - added) * grid.cell_volume();
-                entry.2 = added;
-                vapor[c] += added;
-                report.vapor_formed += added * grid.cell_volume();
+                vapor[c] += entry.2;
+                report.vapor_formed += entry.2 * grid.cell_volume();
+                overfull |= vapor[c] > self.upper[c];
+            }
+            if overfull {
+                report.vapor_clipped += mules::restore_bounds(grid, vapor, Some(&self.upper));
             }
             grid.fill_zero_gradient_halos(vapor);
-        }
-        // vapour that found no room in its cell (filled by the vapour already there) is not
-        // dropped: the metal it came from stays in its cell (Eq. 2's ṁ₁ = −ṁ₂ held exactly),
-        // in the share of its vapour cell's shortfall, as far as that cell has room for it
-        if let (Some(t), false) = (transfer, wanted.is_empty()) {
-            let ratio = t.metal_density / t.vapor_density;
-            let vol = grid.cell_volume();
-            let mut held = false;
-            for &(from, to, removed) in &self.unit_removed {
-                let (want, got) = (wanted[to], self.transfer[to].2);
-                if !(want > got) {
-                    continue;
-                }
-                let c = self.transfer[from].0;
-                let back = (removed * (1.0 - got / want)).min((1.0 - metal[c] - vapor[c]).max(0.0));
-                if back > 0.0 {
-                    metal[c] += back;
-                    self.transfer[from].1 -= back;
-                    report.metal_evaporated -= back * vol;
-                    report.metal_held_back += back * vol;
-                    report.vapor_clipped -= back * ratio * vol;
-                    held = true;
-                }
-            }
-            if held {
-                grid.fill_zero_gradient_halos(metal);
-            }
         }
         self.vapor_faces_zero = !any_vapor;
         self.face_volumes = faces;
@@ -318,43 +277,40 @@ mod tests {
     }
 
     /// Evaporation into a vapour cell without room for all of its vapour (filled by vapour
-    /// already there) keeps the metal whose vapour does not fit: metal + vapour mass is exact,
-    /// nothing is reported as clipped, and what stayed is reported as held back. With room
-    /// for a quarter of the vapour, three quarters of the metal stay.
+    /// already there): the vapour that does not fit goes on to the neighbours with room,
+    /// so metal + vapour mass is exact, nothing is clipped and no cell exceeds its cap.
     #[test]
-    fn vapour_without_room_holds_the_metal_back() {
-        for (scheme, vapour_before, kept) in
-            [(Scheme::IsoAdvector, 1.0, 1.0), (Scheme::IsoAdvector, 0.75, 0.375), (Scheme::Mules, 1.0, 1.0), (Scheme::Mules, 0.9, 0.75)]
-        {
-            let g = Grid::new([4, 1, 4], 1e-6, [0.0; 3], [true, true, false], 2);
-            let (mut m, mut v, mut ga) = (g.zeros(), g.zeros(), g.filled(1.0));
-            let (metal_cell, vapor_cell) = (g.idx(1, 0, 1), g.idx(1, 0, 2));
-            m[metal_cell] = 0.5;
-            v[vapor_cell] = vapour_before;
-            for c in 0..g.len() {
-                ga[c] = 1.0 - m[c] - v[c];
+    fn vapour_without_room_goes_to_the_neighbours() {
+        for scheme in [Scheme::IsoAdvector, Scheme::Mules] {
+            for vapour_before in [1.0, 0.9, 0.5] {
+                let g = Grid::new([4, 1, 4], 1e-6, [0.0; 3], [true, true, false], 2);
+                let (mut m, mut v, mut ga) = (g.zeros(), g.zeros(), g.filled(1.0));
+                let (metal_cell, vapor_cell) = (g.idx(1, 0, 1), g.idx(1, 0, 2));
+                m[metal_cell] = 0.5;
+                v[vapor_cell] = vapour_before;
+                for c in 0..g.len() {
+                    ga[c] = 1.0 - m[c] - v[c];
+                }
+                let (rho_m, rho_v) = (4000.0, 0.1);
+                // the unit removes 1e-5 of the metal cell: 0.4 of the vapour cell's volume
+                let removed = 1e-5;
+                let dt = 1e-9;
+                let rate = removed * rho_m * g.cell_volume() / dt;
+                let pairs = [(metal_cell, vapor_cell, rate)];
+                let transfer = MassTransfer { pairs: &pairs, metal_density: rho_m, vapor_density: rho_v };
+                let flux = [g.zeros(), g.zeros(), g.zeros()];
+                let mass = |m: &[f64], v: &[f64]| phase_volume(&g, m) * rho_m + phase_volume(&g, v) * rho_v;
+                let before = mass(&m, &v);
+                let mut vof = Vof::new(&g, scheme);
+                let r = vof.advect(&g, &mut m, &mut v, &mut ga, &flux, dt, Some(&transfer));
+                let case = format!("{scheme:?}, vapour {vapour_before}");
+                assert!((mass(&m, &v) - before).abs() < 1e-12 * before, "{case}: metal + vapour mass");
+                assert!((m[metal_cell] - (0.5 - removed)).abs() < 1e-15, "{case}: {}", m[metal_cell]);
+                assert!((r.vapor_formed - 0.4 * g.cell_volume()).abs() < 1e-12 * g.cell_volume(), "{case}: {r:?}");
+                assert!(r.vapor_clipped.abs() < 1e-12 * g.cell_volume(), "{case}: {r:?}");
+                assert!((0..g.len()).all(|c| v[c] <= 1.0 - m[c] + 1e-14 && v[c] >= -1e-14), "{case}");
+                assert!((v[vapor_cell] - (vapour_before + 0.4).min(1.0)).abs() < 1e-12, "{case}: {}", v[vapor_cell]);
             }
-            let (rho_m, rho_v) = (4000.0, 0.1);
-            // the unit would remove 1e-5 of the metal cell: 0.4 of the vapour cell's volume
-            let removed = 1e-5;
-            let dt = 1e-9;
-            let rate = removed * rho_m * g.cell_volume() / dt;
-            let pairs = [(metal_cell, vapor_cell, rate)];
-            let transfer = MassTransfer { pairs: &pairs, metal_density: rho_m, vapor_density: rho_v };
-            let flux = [g.zeros(), g.zeros(), g.zeros()];
-            let mass = |m: &[f64], v: &[f64]| phase_volume(&g, m) * rho_m + phase_volume(&g, v) * rho_v;
-            let before = mass(&m, &v);
-            let mut vof = Vof::new(&g, scheme);
-            let r = vof.advect(&g, &mut m, &mut v, &mut ga, &flux, dt, Some(&transfer));
-            let room_share = ((1.0 - vapour_before) / (removed * rho_m / rho_v)).min(1.0);
-            let want_kept = removed * (1.0 - room_share);
-            assert!((want_kept / removed - kept).abs() < 1e-9, "{scheme:?}: test set-up");
-            assert!((mass(&m, &v) - before).abs() < 1e-12 * before, "{scheme:?}: metal + vapour mass");
-            assert!((m[metal_cell] - (0.5 - removed + want_kept)).abs() < 1e-15, "{scheme:?}: {}", m[metal_cell]);
-            assert!((r.metal_held_back - want_kept * g.cell_volume()).abs() < 1e-12 * removed * g.cell_volume(), "{r:?}");
-            assert!((r.metal_evaporated - (removed - want_kept) * g.cell_volume()).abs() < 1e-12 * removed * g.cell_volume(), "{r:?}");
-            assert!(r.vapor_clipped.abs() < 1e-9 * g.cell_volume(), "{scheme:?}: {r:?}");
-            assert!(v[vapor_cell] <= 1.0 + 1e-15);
         }
     }
 

@@ -62,18 +62,24 @@ impl Mules {
                 f.iter_mut().for_each(|v| *v = 0.0);
             }
         }
-        for _ in 0..subs {
+        for sub in 0..subs {
             grid.fill_zero_gradient_halos(alpha);
             let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper, face_volumes.as_deref_mut());
             report.clipped_volume += clipped;
             report.outflow_volume += outflow;
             // volume sources (cell, rate (1/s), added so far): a share each sub-step, so that
-            // what the divergent fluxes carry away is there to carry (within the cap)
+            // what the divergent fluxes carry away is there to carry; a share that does not
+            // fit under the cell's cap goes on to the neighbours with room (the next
+            // sub-step's bounding, or the one below after the last)
+            let mut overfull = false;
             for (c, rate, added) in sources.iter_mut() {
-                let room = (upper.map_or(1.0, |u| u[*c]) - alpha[*c]).max(0.0);
-                let share = (*rate * tau).min(room);
+                let share = *rate * tau;
                 alpha[*c] += share;
                 *added += share;
+                overfull |= alpha[*c] > upper.map_or(1.0, |u| u[*c]);
+            }
+            if overfull && sub + 1 == subs {
+                report.clipped_volume += restore_bounds(grid, alpha, upper);
             }
         }
         grid.fill_zero_gradient_halos(alpha);
