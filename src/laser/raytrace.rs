@@ -187,9 +187,21 @@ struct Walk {
     t_delta: [f64; 3],
     /// The last cell with metal crossed, and its normal if known (the fallback incidence).
     last: Option<([isize; 3], Option<[f64; 3]>)>,
-    /// A qualifying cell below half metal, held while the next LOOK_AHEAD cells are looked
-    /// at: (cell, normal, its α′, cells left to look at, the traversal just behind it).
-    pending: Option<([isize; 3], Option<[f64; 3]>, f64, usize, [isize; 3], [f64; 3])>,
+    /// A qualifying cell below half metal, held while the next LOOK_AHEAD cells are looked at.
+    pending: Option<Held>,
+}
+
+/// A candidate incident cell with α′ < 1/2 (see [`Walk::pending`]).
+#[derive(Clone, Copy)]
+struct Held {
+    cell: [isize; 3],
+    normal: Option<[f64; 3]>,
+    alpha: f64,
+    /// Cells along the ray still to look at.
+    left: usize,
+    /// The traversal right behind it (current cell, t_max), where the walk resumes when the
+    /// held cell turns out thin.
+    resume: ([isize; 3], [f64; 3]),
 }
 
 /// One piece of a ray waiting for its incidence: (cell, direction, power W, normal, bounces).
@@ -369,16 +381,16 @@ impl Tracer<'_> {
                 // a held thin cell is met before the ray leaves; the walk comes back here
                 Err(end) => {
                     return match w.pending.take() {
-                        Some((pc, pn, pa, _, cell, t_max)) => {
-                            (w.cell, w.t_max) = (cell, t_max);
-                            March::Thin { cell: pc, normal: pn, alpha: pa }
+                        Some(held) => {
+                            (w.cell, w.t_max) = held.resume;
+                            March::Thin { cell: held.cell, normal: held.normal, alpha: held.alpha }
                         }
                         None => end,
                     };
                 }
             };
             let alpha = self.alpha(self.index(c));
-            if let Some((pc, pn, pa, left, cell, t_max)) = w.pending {
+            if let Some(held) = w.pending {
                 // a candidate below half metal was met: a cell with half metal or more and a
                 // facing normal right behind it along the ray takes the ray instead; one
                 // without a facing normal makes the candidate the surface the ray meets
@@ -387,15 +399,15 @@ impl Tracer<'_> {
                     if let Some(n) = self.normal(c).filter(|n| dot(d, *n) > 0.0) {
                         return March::Hit { cell: c, normal: Some(n) };
                     }
-                    return March::Hit { cell: pc, normal: pn };
+                    return March::Hit { cell: held.cell, normal: held.normal };
                 }
-                if left <= 1 {
+                if held.left <= 1 {
                     // nothing substantive behind it: a thin interface the ray crosses
                     w.pending = None;
-                    (w.cell, w.t_max) = (cell, t_max);
-                    return March::Thin { cell: pc, normal: pn, alpha: pa };
+                    (w.cell, w.t_max) = held.resume;
+                    return March::Thin { cell: held.cell, normal: held.normal, alpha: held.alpha };
                 }
-                w.pending = Some((pc, pn, pa, left - 1, cell, t_max));
+                w.pending = Some(Held { left: held.left - 1, ..held });
                 continue;
             }
             if alpha <= METAL_MIN {
@@ -415,7 +427,9 @@ impl Tracer<'_> {
             }
             let normal = self.normal(c);
             match normal {
-                Some(n) if dot(d, n) > 0.0 && alpha < 0.5 => w.pending = Some((c, normal, alpha, LOOK_AHEAD, w.cell, w.t_max)),
+                Some(n) if dot(d, n) > 0.0 && alpha < 0.5 => {
+                    w.pending = Some(Held { cell: c, normal, alpha, left: LOOK_AHEAD, resume: (w.cell, w.t_max) })
+                }
                 Some(n) if dot(d, n) > 0.0 => return March::Hit { cell: c, normal },
                 Some(n) => w.last = Some((c, Some(n))),
                 // inside the metal without having met a cell that qualifies (a grazing ray
