@@ -25,12 +25,13 @@
 //!   (d_R of Eq. 11), or — so that a ray cannot slip through a thin interface between cell
 //!   centres — any cell with α′ ≥ 1/2 whose normal faces the ray; cells with α′ < 1/2 and no
 //!   neighbour (3×3×3) with α′ ≥ 1/2 are debris the grid does not resolve and are passed by,
-//!   and a qualifying cell with α′ < 1/2 yields to a cell with α′ ≥ 1/2 and a facing normal
-//!   among the next two along the ray; one with no cell of α′ ≥ 1/2 among them is a thin
-//!   cell that takes only its share of the ray (Eq. 12 along the reflected ray: the k-th
-//!   thin cell max(α′_k − max_{j<k} α′_j, 0) of it) while the rest goes on; a ray that reaches the inside of the metal
-//!   (α′ ≥ 1/2, |∇α′| = 0) without either meets the last cell with metal and a normal that it
-//!   crossed (cos θ = |n · v|, as the paper defines θ);
+//!   and a qualifying cell with α′ < 1/2 yields to a cell with α′ ≥ 1/2 among the next two
+//!   along the ray (with its normal if that faces the ray, else the held cell's); one without
+//!   such a cell behind it is a thin cell that takes only its share of the ray (Eq. 12 along
+//!   the reflected ray: the k-th thin cell max(α′_k − max_{j<k} α′_j, 0) of it) while the
+//!   rest goes on; a ray that reaches the
+//!   inside of the metal (α′ ≥ 1/2, |∇α′| = 0) without a hit meets the last cell with
+//!   α′ ≥ 1/2 and a normal that it crossed (cos θ = |n · v|, as the paper defines θ);
 //! - the cuboid is 25 µm long; its cells are those with 0 ≤ l_p ≤ 25 µm and d_v < ΔL; the
 //!   gas length l_0 of a cell sums C_e (1 − α′) ΔL over the cells strictly closer along the
 //!   ray; the metal depth l_p − l_0 is clamped at 0; C_r then makes the ray deposit exactly
@@ -185,8 +186,9 @@ struct Walk {
     step: [isize; 3],
     t_max: [f64; 3],
     t_delta: [f64; 3],
-    /// The last cell with metal crossed, and its normal if known (the fallback incidence).
-    last: Option<([isize; 3], Option<[f64; 3]>)>,
+    /// The last cell with half metal or more and a normal not facing the ray that the ray
+    /// crossed (the fallback incidence).
+    last: Option<([isize; 3], [f64; 3])>,
     /// A qualifying cell below half metal, held while the next LOOK_AHEAD cells are looked at.
     pending: Option<Held>,
 }
@@ -391,16 +393,17 @@ impl Tracer<'_> {
             };
             let alpha = self.alpha(self.index(c));
             if let Some(held) = w.pending {
-                // a candidate below half metal was met: a cell with half metal or more and a
-                // facing normal right behind it along the ray takes the ray instead; one
-                // without a facing normal makes the candidate the surface the ray meets
+                // a candidate below half metal was met: a cell with half metal or more right
+                // behind it along the ray takes the ray instead — the surface the ray meets,
+                // with its own normal where that faces the ray and the candidate's otherwise
+                // (the metal is there either way; the candidate's heat capacity is not)
                 if alpha >= 0.5 {
                     w.pending = None;
-                    if let Some(n) = self.normal(c).filter(|n| dot(d, *n) > 0.0) {
-                        return March::Hit { cell: c, normal: Some(n) };
-                    }
-                    return March::Hit { cell: held.cell, normal: held.normal };
+                    let normal = self.normal(c).filter(|n| dot(d, *n) > 0.0).or(held.normal);
+                    return March::Hit { cell: c, normal };
                 }
+                // nothing substantive behind it: the candidate takes only its share, and the
+                // walk goes on right behind it
                 if held.left <= 1 {
                     // nothing substantive behind it: a thin interface the ray crosses
                     w.pending = None;
@@ -421,8 +424,7 @@ impl Tracer<'_> {
             let s = dot(off, d);
             let d_r2 = (dot(off, off) - s * s).max(0.0);
             if d_r2 >= 0.25 && alpha < 0.5 {
-                // cannot be the next incident cell: its normal is needed only as a fallback
-                w.last = Some((c, None));
+                // cannot be the next incident cell
                 continue;
             }
             let normal = self.normal(c);
@@ -431,13 +433,14 @@ impl Tracer<'_> {
                     w.pending = Some(Held { cell: c, normal, alpha, left: LOOK_AHEAD, resume: (w.cell, w.t_max) })
                 }
                 Some(n) if dot(d, n) > 0.0 => return March::Hit { cell: c, normal },
-                Some(n) => w.last = Some((c, Some(n))),
+                // a substantive cell whose normal does not face the ray: the fallback below
+                Some(n) if alpha >= 0.5 => w.last = Some((c, n)),
+                Some(_) => {}
                 // inside the metal without having met a cell that qualifies (a grazing ray
-                // through noisy normals): it meets the surface at the last cell with metal it
-                // crossed, or here at normal incidence if it crossed none with a normal
+                // through noisy normals): it meets the surface at the last cell with half metal
+                // or more it crossed, or here at normal incidence if it crossed none
                 None if alpha >= 0.5 => {
-                    let back = w.last.and_then(|(lc, ln)| ln.or_else(|| self.normal(lc)).map(|n| (lc, n)));
-                    return match back {
+                    return match w.last {
                         Some((lc, ln)) => March::Hit { cell: lc, normal: Some(ln) },
                         None => March::Hit { cell: c, normal: None },
                     };
@@ -914,6 +917,43 @@ mod tests {
         // 0.8 of the reflection escapes past the thin cell; the piece it keeps is 0.2 of it
         assert!(escaped >= 0.8 * q_r - 1e-12 && escaped <= q_r, "{escaped} of {q_r}");
         assert!(absorbed - direct <= 0.2 * q_r + 1e-12 && absorbed > direct, "{absorbed}");
+    }
+
+    /// A thin cell (α′ = 0.2) on a sheet whose cell (α′ = 0.6) has a normal that does not face
+    /// the ray (the sheet's gradient points to the thin side): the ray meets the sheet cell,
+    /// with the thin cell's normal — neither the thin cell (its heat capacity) nor the plate
+    /// below (through the sheet).
+    #[test]
+    fn a_ray_meets_a_sheet_at_its_substantive_cell() {
+        let h = 5e-6;
+        let (g, mut a) = plate([11, 11, 14], h, 3, 0.0);
+        for j in 0..11 {
+            for i in 0..11 {
+                a[g.idx(i, j, 7)] = 0.2;
+                a[g.idx(i, j, 6)] = 0.6;
+            }
+        }
+        g.fill_zero_gradient_halos(&mut a);
+        let s = g.stride();
+        let tracer = Tracer {
+            grid: &g,
+            metal: &a,
+            optics: optics(),
+            n: [11, 11, 14],
+            stride: [s[0] as isize, s[1] as isize, s[2] as isize],
+            cuboid_cells: CUBOID_LENGTH / h,
+            max_march: 100.0,
+            gamma_h: 1.92e5 * h,
+        };
+        let down = [0.0, 0.0, -1.0];
+        assert!(tracer.normal([5, 5, 6]).is_some_and(|n| dot(n, down) < 0.0), "the sheet cell's normal faces up");
+        match tracer.march([5, 5, 12], down) {
+            March::Hit { cell, normal } => {
+                assert_eq!(cell, [5, 5, 6]);
+                assert!(normal.is_some_and(|n| dot(n, down) > 0.9), "{normal:?}");
+            }
+            _ => panic!("the ray missed the sheet"),
+        }
     }
 
     #[test]
