@@ -209,6 +209,23 @@ struct Held {
 /// One piece of a ray waiting for its incidence: (cell, direction, power W, normal, bounces).
 type Piece = ([isize; 3], [f64; 3], f64, Option<[f64; 3]>, usize);
 
+impl<'a> Tracer<'a> {
+    fn new(grid: &'a Grid, metal: &'a [f64], optics: &RayOptics) -> Self {
+        let [nx, ny, nz] = grid.n;
+        let s = grid.stride();
+        Tracer {
+            grid,
+            metal,
+            optics: *optics,
+            n: [nx as isize, ny as isize, nz as isize],
+            stride: [s[0] as isize, s[1] as isize, s[2] as isize],
+            cuboid_cells: CUBOID_LENGTH / grid.cell,
+            max_march: 3.0 * (nx + ny + nz) as f64,
+            gamma_h: optics.attenuation * grid.cell,
+        }
+    }
+}
+
 impl Tracer<'_> {
     #[inline]
     fn index(&self, c: [isize; 3]) -> usize {
@@ -678,21 +695,9 @@ pub fn trace(
         return (LaserPower::default(), RayStats::default());
     }
     let h = grid.cell;
-    let [nx, ny, nz] = grid.n;
+    let nz = grid.n[2];
     let fp = Footprint::new(grid, beam, state);
-    let tracer = Tracer {
-        grid,
-        metal,
-        optics: *optics,
-        n: [nx as isize, ny as isize, nz as isize],
-        stride: {
-            let s = grid.stride();
-            [s[0] as isize, s[1] as isize, s[2] as isize]
-        },
-        cuboid_cells: CUBOID_LENGTH / h,
-        max_march: 3.0 * (nx + ny + nz) as f64,
-        gamma_h: optics.attenuation * h,
-    };
+    let tracer = Tracer::new(grid, metal, optics);
     let columns: Vec<(usize, usize)> = (fp.j[0]..fp.j[1]).flat_map(|j| (fp.i[0]..fp.i[1]).map(move |i| (i, j))).collect();
     let bottom = grid.origin[2];
     let run_column = |scratch: &mut Scratch, (i, j): (usize, usize), mut segs: Option<&mut Vec<Segment>>| {
@@ -842,17 +847,7 @@ mod tests {
         a[g.idx(5, 5, 7)] = 0.05;
         a[g.idx(5, 5, 6)] = 0.2;
         g.fill_zero_gradient_halos(&mut a);
-        let s = g.stride();
-        let tracer = Tracer {
-            grid: &g,
-            metal: &a,
-            optics: optics(),
-            n: [11, 11, 12],
-            stride: [s[0] as isize, s[1] as isize, s[2] as isize],
-            cuboid_cells: CUBOID_LENGTH / h,
-            max_march: 100.0,
-            gamma_h: 1.92e5 * h,
-        };
+        let tracer = Tracer::new(&g, &a, &optics());
         let down = [0.0, 0.0, -1.0];
         assert!(tracer.is_debris([5, 5, 7]) && tracer.is_debris([5, 5, 6]));
         match tracer.march([5, 5, 10], down) {
@@ -886,17 +881,7 @@ mod tests {
         a[g.idx(5, 5, 6)] = 0.2;
         a[g.idx(6, 5, 7)] = 0.6;
         g.fill_zero_gradient_halos(&mut a);
-        let s = g.stride();
-        let tracer = Tracer {
-            grid: &g,
-            metal: &a,
-            optics: optics(),
-            n: [11, 11, 14],
-            stride: [s[0] as isize, s[1] as isize, s[2] as isize],
-            cuboid_cells: CUBOID_LENGTH / h,
-            max_march: 100.0,
-            gamma_h: 1.92e5 * h,
-        };
+        let tracer = Tracer::new(&g, &a, &optics());
         let up = [0.0, 0.0, 1.0];
         assert!(!tracer.is_debris([5, 5, 6]));
         let mut w = tracer.walk([5, 5, 2], up);
@@ -934,17 +919,7 @@ mod tests {
             }
         }
         g.fill_zero_gradient_halos(&mut a);
-        let s = g.stride();
-        let tracer = Tracer {
-            grid: &g,
-            metal: &a,
-            optics: optics(),
-            n: [11, 11, 14],
-            stride: [s[0] as isize, s[1] as isize, s[2] as isize],
-            cuboid_cells: CUBOID_LENGTH / h,
-            max_march: 100.0,
-            gamma_h: 1.92e5 * h,
-        };
+        let tracer = Tracer::new(&g, &a, &optics());
         let down = [0.0, 0.0, -1.0];
         assert!(tracer.normal([5, 5, 6]).is_some_and(|n| dot(n, down) < 0.0), "the sheet cell's normal faces up");
         match tracer.march([5, 5, 12], down) {

@@ -1530,6 +1530,14 @@ plots = false
     .to_string()
 }
 
+/// Eq. 19's mass flux per unit surface, kg/(m² s), written out here (not the code under test):
+/// 0.54 p0 √(M/(2πRT)) exp(L_v M (T − T_LV)/(R T T_LV)) at ambient pressure `p0` (Pa) and
+/// surface temperature `t` (K).
+fn eq19_written_out(m: &crate::materials::Material, p0: f64, t: f64) -> f64 {
+    let (lv, molar, t_lv, r) = (m.latent_heat_vaporization, m.molar_mass, m.boiling, 8.314_462_618);
+    0.54 * p0 * (molar / (2.0 * std::f64::consts::PI * r * t)).sqrt() * (lv * molar * (t - t_lv) / (r * t * t_lv)).exp()
+}
+
 /// Radius of the groove of [`evaporation_groove_case`], m.
 const GROOVE_RADIUS: f64 = 30e-6;
 
@@ -1570,8 +1578,7 @@ fn evaporation_groove(out: &mut Outcome) -> Result<(), String> {
     let m = &sim.setup.metal;
     let p0 = sim.setup.case.boundaries.ambient_pressure;
     let t = 3300.0;
-    let (lv, molar, t_lv, r) = (m.latent_heat_vaporization, m.molar_mass, m.boiling, 8.314_462_618);
-    let flux = 0.54 * p0 * (molar / (2.0 * std::f64::consts::PI * r * t)).sqrt() * (lv * molar * (t - t_lv) / (r * t * t_lv)).exp();
+    let flux = eq19_written_out(m, p0, t);
     let g = sim.setup.grid.clone();
     let depth = g.n[1] as f64 * g.cell;
     let footprint = g.n[0] as f64 * g.cell * depth;
@@ -1671,9 +1678,7 @@ fn evaporation_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
     let m = &sim.setup.metal;
     let p0 = sim.setup.case.boundaries.ambient_pressure;
     let t = 3300.0;
-    let (lv, molar, t_lv, r) = (m.latent_heat_vaporization, m.molar_mass, m.boiling, 8.314_462_618);
-    // Eq. 19 per unit surface, written out
-    let flux = 0.54 * p0 * (molar / (2.0 * std::f64::consts::PI * r * t)).sqrt() * (lv * molar * (t - t_lv) / (r * t * t_lv)).exp();
+    let flux = eq19_written_out(m, p0, t);
     let g = sim.setup.grid.clone();
     let area = g.n[0] as f64 * g.n[1] as f64 * g.cell * g.cell;
     let ev = sim.evaporation.as_ref().ok_or("evaporation-flat: evaporation is off")?;
