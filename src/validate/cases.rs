@@ -1538,6 +1538,20 @@ fn eq19_written_out(m: &crate::materials::Material, p0: f64, t: f64) -> f64 {
     0.54 * p0 * (molar / (2.0 * std::f64::consts::PI * r * t)).sqrt() * (lv * molar * (t - t_lv) / (r * t * t_lv)).exp()
 }
 
+/// Runs an evaporating layer at a uniform 3300 K (`text`, a case file) and returns the
+/// simulation, Eq. 19's flux written out (kg/(m² s)), the metal mass loss rate over the last
+/// output interval (kg/s; the transfer starts one step after the rates) and the last metrics.
+fn run_evaporating_layer(name: &str, text: &str) -> Result<(Simulation, f64, f64, crate::io::Metrics), String> {
+    let setup = load_str(text, name).map_err(|e| format!("{name}: {e}"))?;
+    let mut sim = Simulation::new(setup);
+    let (rows, _) = drive_recording(name, &mut sim, |s| (s.state.time, s.state.evaporated_volume, s.metrics()))?;
+    let flux = eq19_written_out(&sim.setup.metal, sim.setup.case.boundaries.ambient_pressure, 3300.0);
+    let rho_metal = sim.evaporation.as_ref().ok_or(format!("{name}: evaporation is off"))?.params.metal_density;
+    let (t1, v1, _) = rows[rows.len() - 2];
+    let (t2, v2, last) = rows[rows.len() - 1];
+    Ok((sim, flux, (v2 - v1) * rho_metal / (t2 - t1), last))
+}
+
 /// Radius of the groove of [`evaporation_groove_case`], m.
 const GROOVE_RADIUS: f64 = 30e-6;
 
@@ -1572,22 +1586,15 @@ phase = "gas"
 /// (∮ n dA over the surface = the footprint).
 fn evaporation_groove(out: &mut Outcome) -> Result<(), String> {
     let name = "evaporation-flat";
-    let setup = load_str(&evaporation_groove_case(), name).map_err(|e| format!("{name} (groove): {e}"))?;
-    let mut sim = Simulation::new(setup);
-    let (rows, _) = drive_recording(name, &mut sim, |s| (s.state.time, s.state.evaporated_volume, s.metrics()))?;
+    let (mut sim, flux, rate, last) = run_evaporating_layer(name, &evaporation_groove_case())?;
     let m = &sim.setup.metal;
     let p0 = sim.setup.case.boundaries.ambient_pressure;
     let t = 3300.0;
-    let flux = eq19_written_out(m, p0, t);
     let g = sim.setup.grid.clone();
     let depth = g.n[1] as f64 * g.cell;
     let footprint = g.n[0] as f64 * g.cell * depth;
     let surface = (g.n[0] as f64 * g.cell - 2.0 * GROOVE_RADIUS + std::f64::consts::PI * GROOVE_RADIUS) * depth;
     let ev = sim.evaporation.as_ref().ok_or("evaporation-flat: evaporation is off")?;
-    let rho_metal = ev.params.metal_density;
-    let (t1, v1, _) = rows[rows.len() - 2];
-    let (t2, v2, last) = rows[rows.len() - 1];
-    let rate = (v2 - v1) * rho_metal / (t2 - t1);
     out.checks.push(Check::relative(
         name,
         "grooved surface: metal mass loss rate against Eq. 19 over the true surface",
@@ -1672,21 +1679,14 @@ fn evaporation_groove(out: &mut Outcome) -> Result<(), String> {
 fn evaporation_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
     let mut out = Outcome::default();
     let name = "evaporation-flat";
-    let setup = load_str(&evaporation_flat_case(), name).map_err(|e| format!("{name}: {e}"))?;
-    let mut sim = Simulation::new(setup);
-    let (rows, _) = drive_recording(name, &mut sim, |s| (s.state.time, s.state.evaporated_volume, s.metrics()))?;
+    let (mut sim, flux, rate, last) = run_evaporating_layer(name, &evaporation_flat_case())?;
     let m = &sim.setup.metal;
     let p0 = sim.setup.case.boundaries.ambient_pressure;
     let t = 3300.0;
-    let flux = eq19_written_out(m, p0, t);
     let g = sim.setup.grid.clone();
     let area = g.n[0] as f64 * g.n[1] as f64 * g.cell * g.cell;
     let ev = sim.evaporation.as_ref().ok_or("evaporation-flat: evaporation is off")?;
     let (rho_metal, rho_vapor) = (ev.params.metal_density, ev.params.vapor_density);
-    // the rate over the second microsecond (the transfer starts one step after the rates)
-    let (t1, v1, _) = rows[rows.len() - 2];
-    let (t2, v2, last) = rows[rows.len() - 1];
-    let rate = (v2 - v1) * rho_metal / (t2 - t1);
     out.checks.push(Check::relative(name, "metal mass loss rate of the flat surface at 3300 K (Eq. 19)", "kg/s", flux * area, rate, 0.01));
     out.checks.push(Check::bound(
         name,
