@@ -252,6 +252,66 @@ pub fn evaporative_flux_and_slope(t: f64, p0: f64, lv: f64, m: f64, t_lv: f64) -
     (q, q * (lv * m / (GAS_CONSTANT * t * t) - 0.5 / t))
 }
 
+/// Sweeps over the cells on a loop of flow-through cells before their values are taken as
+/// settled (a relative change of 1e-12); the flow-through cells of a step are a few.
+const LOOP_SWEEPS: usize = 200;
+
+/// Settles the enthalpies with which the flow-through cells of the energy advection let their
+/// phase out (`leaving[p][c]`, J/m³). `through` lists them as (cell, position, phase);
+/// `upstream_cells(i)` are the cells entry i receives its phase from, and `value(i, leaving)`
+/// the enthalpy entry i lets out given the others. The cells are taken in the order of the
+/// flow, each after every flow-through cell upstream of it, so a chain of any length is exact
+/// in one pass; cells on (or downstream of) a loop of flow-through cells are then swept until
+/// their values settle.
+fn settle_flow_through<I: Iterator<Item = usize>>(
+    through: &[(usize, [usize; 3], usize)],
+    upstream_cells: impl Fn(usize) -> I,
+    value: impl Fn(usize, &[Vec<f64>; 3]) -> f64,
+    leaving: &mut [Vec<f64>; 3],
+) {
+    let index: std::collections::HashMap<(usize, usize), usize> = through.iter().enumerate().map(|(i, &(c, _, p))| ((c, p), i)).collect();
+    let mut downstream = vec![Vec::new(); through.len()];
+    let mut waiting = vec![0u32; through.len()];
+    for (i, &(_, _, p)) in through.iter().enumerate() {
+        for up in upstream_cells(i) {
+            if let Some(&j) = index.get(&(up, p)) {
+                // (a cell that is its own upstream, across a periodic axis one cell wide,
+                // keeps its first estimate)
+                if j != i {
+                    downstream[j].push(i);
+                    waiting[i] += 1;
+                }
+            }
+        }
+    }
+    let mut ready: Vec<usize> = (0..through.len()).filter(|&i| waiting[i] == 0).collect();
+    let mut settled = vec![false; through.len()];
+    while let Some(i) = ready.pop() {
+        let (c, _, p) = through[i];
+        leaving[p][c] = value(i, leaving);
+        settled[i] = true;
+        for &d in &downstream[i] {
+            waiting[d] -= 1;
+            if waiting[d] == 0 {
+                ready.push(d);
+            }
+        }
+    }
+    let looped: Vec<usize> = (0..through.len()).filter(|&i| !settled[i]).collect();
+    for _sweep in 0..LOOP_SWEEPS {
+        let mut change = 0.0f64;
+        for &i in &looped {
+            let (c, _, p) = through[i];
+            let v = value(i, leaving);
+            change = change.max((v - leaving[p][c]).abs() / v.abs().max(f64::MIN_POSITIVE));
+            leaving[p][c] = v;
+        }
+        if change <= 1e-12 {
+            break;
+        }
+    }
+}
+
 fn harmonic_one(ka: f64, kb: f64, h: f64) -> f32 {
     let s = ka + kb;
     if s > 0.0 {
@@ -520,9 +580,30 @@ impl ThermalSolver {
         // what the cell held at the step start; where more of the phase leaves than it held
         // (it flowed through within the step, as a thin film, a small drop or the VOF
         // bounding's transfers do), the excess leaves with the mean enthalpy of what came in,
-        // which is what its upstream cells let out (found by sweeping the few such cells until
-        // the chains settle). Every face then carries its donor's value (conservative), and a
-        // cell never gives more than it held plus received.
+        // which is what its upstream cells let out (found in the order of the flow:
+        // `settle_flow_through`). Every face then carries its donor's value (conservative),
+        // and a cell never gives more than it held plus received.
+
+        // What enters cell c as phase p through each face, m³: (volume, the upstream cell, or
+        // None from outside the domain through an open boundary face).
+        let inflow_sources = |c: usize, ijk: [usize; 3], p: usize| {
+            let mut list = [(0.0, None); 6];
+            let mut count = 0;
+            for a in 0..3 {
+                let (lo, hi) = (phase_volume(p, a, c), phase_volume(p, a, c + s[a]));
+                if lo > 0.0 {
+                    let up = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
+                    list[count] = (lo, (!boundary(a, ijk[a])).then_some(up));
+                    count += 1;
+                }
+                if hi < 0.0 {
+                    let up = if ijk[a] + 1 == n[a] { c - (n[a] - 1) * s[a] } else { c + s[a] };
+                    list[count] = (-hi, (!boundary(a, ijk[a] + 1)).then_some(up));
+                    count += 1;
+                }
+            }
+            list.into_iter().take(count)
+        };
         let vol = g.cell_volume();
         // (energy per volume leaving cell c as phase p, given the upstream cells' values
         // `upstream(cell, T)`), and whether the phase flows through c
@@ -556,26 +637,8 @@ impl ThermalSolver {
             }
             // flow-through: the mean enthalpy of what came in
             let mut e_in = 0.0;
-            for a in 0..3 {
-                let (lo, hi) = (phase_volume(p, a, c), phase_volume(p, a, c + s[a]));
-                if lo > 0.0 {
-                    let e = if boundary(a, ijk[a]) {
-                        tables[p].energy(inflow_temperature)
-                    } else {
-                        let up = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
-                        upstream(up, t_ro[up])
-                    };
-                    e_in += lo * e;
-                }
-                if hi < 0.0 {
-                    let e = if boundary(a, ijk[a] + 1) {
-                        tables[p].energy(inflow_temperature)
-                    } else {
-                        let up = if ijk[a] + 1 == n[a] { c - (n[a] - 1) * s[a] } else { c + s[a] };
-                        upstream(up, t_ro[up])
-                    };
-                    e_in -= hi * e;
-                }
+            for (volume, source) in inflow_sources(c, ijk, p) {
+                e_in += volume * source.map_or_else(|| tables[p].energy(inflow_temperature), |up| upstream(up, t_ro[up]));
             }
             let through = (out - content).min(inflow);
             ((content * own + through * (e_in / inflow) + (out - content - through) * own) / out, true)
@@ -605,21 +668,19 @@ impl ThermalSolver {
                 })
                 .collect();
             let through: Vec<(usize, [usize; 3], usize)> = through.into_iter().flatten().collect();
-            // then the flow-through cells take what their upstream cells actually let out,
-            // swept in grid order until nothing changes (chains of a few cells)
-            for _sweep in 0..16 {
-                let mut changed = false;
-                for &(c, ijk, p) in &through {
-                    let (value, _) = leaving_value(c, ijk, p, &|up, _| leaving[p][up]);
-                    if value != leaving[p][c] {
-                        changed = true;
-                        leaving[p][c] = value;
-                    }
-                }
-                if !changed {
-                    break;
-                }
-            }
+            // then the flow-through cells take what their upstream cells actually let out:
+            // in the order of the flow (each cell after the flow-through cells upstream of
+            // it, exact along chains of any length), then, for cells on a loop of
+            // flow-through cells, swept until the values settle
+            settle_flow_through(
+                &through,
+                |i| inflow_sources(through[i].0, through[i].1, through[i].2).filter_map(|(_, up)| up),
+                |i, leaving_now: &[Vec<f64>; 3]| {
+                    let (c, ijk, p) = through[i];
+                    leaving_value(c, ijk, p, &|up, _| leaving_now[p][up]).0
+                },
+                leaving,
+            );
             for l in leaving.iter_mut() {
                 g.fill_zero_gradient_halos(l);
             }
@@ -1257,5 +1318,130 @@ mod tests {
             assert!((slope / numeric - 1.0).abs() < 1e-6, "T {t}: {slope} vs {numeric}");
         }
         assert_eq!(evaporative_flux(0.0, p0, lv, m, t_lv), 0.0);
+    }
+
+    /// A metal mist flowing through a chain of 40 cells, each cell's mist and all it receives
+    /// leaving within the step (the flow-through rule), with argon flowing back: every cell
+    /// loses exactly the enthalpy its own mist held at its temperature, and the result is the
+    /// same whether the flow runs with or against the memory order (a chain longer than the
+    /// sweeps once allowed, against the order, let stale upstream values through).
+    #[test]
+    fn a_mist_flowing_through_a_long_chain_takes_its_own_enthalpy_either_way() {
+        use crate::materials::{argon, ti6al4v, ti6al4v_vapor};
+        let n = 40;
+        let (h, dt, mist) = (10e-6, 1e-9, 1e-4);
+        let g = Grid::new([n, 1, 1], h, [0.0; 3], [false, true, true], 2);
+        let vol = g.cell_volume();
+        let tmax = crate::case::TABLE_T_MAX;
+        let (metal_t, gas_t, vapor_t) = (
+            ThermalTable::new(&ti6al4v(), true, tmax),
+            ThermalTable::new(&argon(), false, tmax),
+            ThermalTable::new(&ti6al4v_vapor(), false, tmax),
+        );
+        let params = ThermalParams {
+            linear_tolerance: 1e-10,
+            tolerance_from_first_step: false,
+            linear_max_iterations: 100,
+            enthalpy_tolerance: 1e-6,
+            surface_tolerance: 0.1,
+            max_iterations: 10,
+            convection: false,
+            radiation: false,
+            convection_coefficient: 0.0,
+            emissivity: 0.0,
+            reference_temperature: 300.0,
+            evaporative_cooling: None,
+            face_temperature: [None; 6],
+        };
+        // cell of the q-th place along the flow, and the face (low face of a cell) between
+        // places q and q + 1 with the sign of +axis along the flow
+        let run = |forward: bool| -> (Vec<f64>, Vec<f64>) {
+            let cell = |q: usize| g.idx(if forward { q } else { n - 1 - q }, 0, 0);
+            let face = |q: usize| if forward { (cell(q + 1), 1.0) } else { (cell(q), -1.0) };
+            let before_metal: Vec<f64> = {
+                let mut m = g.zeros();
+                (0..n).for_each(|q| m[cell(q)] = mist);
+                m
+            };
+            let vapor = g.zeros();
+            let mut temperature = g.zeros();
+            (0..n).for_each(|q| temperature[cell(q)] = 2000.0 + 100.0 * q as f64);
+            // the mist of places 0..=q crosses face q; argon flows back (no net volume)
+            let mut metal_faces = [g.zeros(), g.zeros(), g.zeros()];
+            let mut after_metal = before_metal.clone();
+            for q in 0..n - 1 {
+                let (f, sign) = face(q);
+                let crossing = (q + 1) as f64 * mist;
+                metal_faces[0][f] = sign * crossing * vol;
+                after_metal[cell(q)] -= crossing;
+                after_metal[cell(q + 1)] += crossing;
+            }
+            let gas: Vec<f64> = after_metal.iter().map(|m| 1.0 - m).collect();
+            let flux = [g.zeros(), g.zeros(), g.zeros()];
+            let faces = [metal_faces, [g.zeros(), g.zeros(), g.zeros()]];
+            let mut solver = ThermalSolver::new(&g, params.clone());
+            let before_gas: Vec<f64> = before_metal.iter().map(|m| 1.0 - m).collect();
+            let start = Phases {
+                metal: &before_metal,
+                gas: &before_gas,
+                vapor: &vapor,
+                metal_table: &metal_t,
+                gas_table: &gas_t,
+                vapor_table: &vapor_t,
+            };
+            let mut enthalpy = g.zeros();
+            solver.enthalpy_from_temperature(&start, &temperature, &mut enthalpy);
+            let e0 = enthalpy.clone();
+            let t0 = temperature.clone();
+            let phases = Phases { metal: &after_metal, gas: &gas, vapor: &vapor, ..start };
+            solver.advect(&phases, &flux, &faces, (&before_metal, &vapor), &[], dt, 300.0, &mut temperature, &mut enthalpy);
+            // what each place would hold if its mist left with its own enthalpy and the
+            // argon moved at its donors' temperatures
+            let expected: Vec<f64> = (0..n - 1)
+                .map(|q| {
+                    let gas_in = (q + 1) as f64 * mist * gas_t.energy(t0[cell(q + 1)]);
+                    let gas_out = if q > 0 { q as f64 * mist * gas_t.energy(t0[cell(q)]) } else { 0.0 };
+                    e0[cell(q)] - mist * metal_t.energy(t0[cell(q)]) + gas_in - gas_out
+                })
+                .collect();
+            let got: Vec<f64> = (0..n - 1).map(|q| enthalpy[cell(q)]).collect();
+            ((0..n).map(|q| temperature[cell(q)]).collect(), expected.iter().zip(&got).map(|(e, g)| (g - e) / e).collect())
+        };
+        let (with, err_with) = run(true);
+        let (against, err_against) = run(false);
+        for (q, (a, b)) in with.iter().zip(&against).enumerate() {
+            assert!((a - b).abs() < 1e-9, "place {q}: {a} K with the memory order, {b} K against it");
+        }
+        for (q, e) in err_with.iter().chain(&err_against).enumerate() {
+            assert!(e.abs() < 1e-12, "place {}: enthalpy off by {e:e} (relative)", q % (n - 1));
+        }
+    }
+
+    /// Flow-through cells on a loop (0 → 1 → 2 → 0) with a chain hanging off it (2 → 3 → 4),
+    /// listed against the flow: each lets out the mean of its own value and its upstream's;
+    /// the settled values solve the loop's linear equations.
+    #[test]
+    fn flow_through_values_settle_on_a_loop_and_its_chain() {
+        let own = [1.0, 2.0, 4.0, 8.0, 16.0];
+        let upstream = [2, 0, 1, 2, 3];
+        // listed 4, 3, 2, 1, 0 (cells 10..14, phase 0)
+        let through: Vec<(usize, [usize; 3], usize)> = (0..5).rev().map(|e| (10 + e, [0; 3], 0)).collect();
+        let entry = |i: usize| through[i].0 - 10;
+        let mut leaving = [vec![0.0; 15], vec![0.0; 15], vec![0.0; 15]];
+        settle_flow_through(
+            &through,
+            |i| std::iter::once(10 + upstream[entry(i)]),
+            |i, l: &[Vec<f64>; 3]| 0.5 * (own[entry(i)] + l[0][10 + upstream[entry(i)]]),
+            &mut leaving,
+        );
+        // L0 = (1 + L2)/2, L1 = (2 + L0)/2, L2 = (4 + L1)/2: L0 = 7/4 + L0/8, so L0 = 2
+        let l0 = 2.0;
+        let l1 = (2.0 + l0) / 2.0;
+        let l2 = (4.0 + l1) / 2.0;
+        let l3 = (8.0 + l2) / 2.0;
+        let l4 = (16.0 + l3) / 2.0;
+        for (e, want) in [l0, l1, l2, l3, l4].into_iter().enumerate() {
+            assert!((leaving[0][10 + e] - want).abs() < 1e-11, "cell {e}: {} against {want}", leaving[0][10 + e]);
+        }
     }
 }
