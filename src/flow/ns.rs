@@ -537,7 +537,7 @@ impl FlowSolver {
                         }
                         let c = self.grid.idx(i, j, k);
                         let l = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
-                        *sum += 0.5 * (pr[l] + pr[c]) * (g_of(metal[c]) - g_of(metal[l])) / h;
+                        *sum += recoil_at_face(pr[l], pr[c], metal[l], metal[c], (rm, rg)) * (g_of(metal[c]) - g_of(metal[l])) / h;
                     }
                 }
             }
@@ -596,7 +596,9 @@ impl FlowSolver {
                         if let (true, Some(pr)) = (recoil_on, self.recoil.as_ref()) {
                             // Eq. 20, fourth term: p_r n |∇α₁| 2ρ/ρ_sum = p_r ∇G(α₁), pushing
                             // the surface into the metal (n points into it), with p_r at the face
-                            self.force[a][c] += 0.5 * (pr[l] + pr[c]) * (g_of(metal[c]) - g_of(metal[l])) / h;
+                            // weighted by the cells' densities
+                            let p_face = recoil_at_face(pr[l], pr[c], metal[l], metal[c], (rm, rg));
+                            self.force[a][c] += p_face * (g_of(metal[c]) - g_of(metal[l])) / h;
                         }
                     }
                 }
@@ -1153,6 +1155,20 @@ impl FlowSolver {
         pressure.copy_from_slice(&phi);
         stats
     }
+}
+
+/// The recoil pressure at the face between cells `l` and `c`, Pa, from the cells' p_r(T)
+/// (`pr_l`, `pr_c`) and metal fractions: their mean weighted by the cells' densities
+/// ρ(α) = ρ_g + α (ρ_m − ρ_g), `rho` = (ρ_m, ρ_g). Eq. 20 weights the recoil of each cell by
+/// 2ρ/ρ_sum, so the gas side of an interface carries almost none of it: across a sharp
+/// interface the face takes the metal's p_r (that of its surface temperature, as the reaction
+/// on the vapour of Eq. 3 does), not the mean with the gas's, which at 10 µm cells can be some
+/// hundred kelvin colder or hotter than the surface.
+#[inline]
+fn recoil_at_face(pr_l: f64, pr_c: f64, metal_l: f64, metal_c: f64, rho: (f64, f64)) -> f64 {
+    let (rm, rg) = rho;
+    let (wl, wc) = (rg + metal_l.clamp(0.0, 1.0) * (rm - rg), rg + metal_c.clamp(0.0, 1.0) * (rm - rg));
+    (wl * pr_l + wc * pr_c) / (wl + wc)
 }
 
 /// Marangoni stress of Eq. 20 (third term) at the `a`-face between cells `l` and `c`, N/m³:

@@ -81,7 +81,7 @@ pub const CASES: &[CaseDef] = &[
     CaseDef {
         name: "recoil-depression",
         about:
-            "recoil pressure on a hot strip of liquid Ti-6Al-4V: early depression depth against the pressure-impulse solution p t²/(π ρ a)",
+            "recoil pressure on a hot spot of liquid Ti-6Al-4V: early depression depth against the pressure-impulse solution Δp t²/(√π ρ b)",
         run: recoil_depression,
     },
     CaseDef {
@@ -1577,6 +1577,112 @@ phase = "gas"
         )
 }
 
+/// Temperatures of [`evaporation_uneven_case`]: the metal's two strips and the gas above, K.
+const UNEVEN_METAL: [f64; 2] = [3300.0, 3500.0];
+const UNEVEN_GAS: f64 = 3000.0;
+
+/// [`evaporation_flat_case`] unevenly hot: the metal at 3300 K in one half (x > 50 µm) and
+/// 3500 K in the other, the argon above at 3000 K, conduction negligible (k = 1e-3 W/(m K)
+/// for every phase, so each cell keeps its temperature), for 0.2 µs. The surface lies on a
+/// cell face, so the interface is one metal cell against one gas cell 300–500 K colder.
+pub fn evaporation_uneven_case() -> String {
+    let [cool, hot] = UNEVEN_METAL;
+    evaporation_flat_case()
+        .replace("title = \"evaporation of a flat surface\"", "title = \"evaporation of an unevenly hot surface\"")
+        .replace("end = 2e-6\nmax_dt = 4e-8\noutput_every = 1e-6", "end = 2e-7\nmax_dt = 1e-8\noutput_every = 1e-7")
+        .replace("ambient_temperature = 3300.0", &format!("ambient_temperature = {cool:.1}"))
+        + &format!(
+            r#"
+[[initial.region]]
+shape = "box"
+min = [-1.0, -1.0, -1.0]
+max = [5e-5, 1.0, 1e-4]
+phase = "metal"
+temperature = {hot:.1}
+[[initial.region]]
+shape = "box"
+min = [-1.0, -1.0, 1e-4]
+max = [1.0, 1.0, 1.0]
+phase = "gas"
+temperature = {UNEVEN_GAS:.1}
+[materials.metal]
+base = "Ti6Al4V"
+conductivity = 1e-3
+[materials.gas]
+base = "argon"
+conductivity = 1e-3
+[materials.vapor]
+base = "Ti6Al4V-vapor"
+conductivity = 1e-3
+"#
+        )
+}
+
+/// The unevenly hot surface of [`evaporation_uneven_case`]: the mass loss rate against Eq. 19
+/// summed over the two strips, and Eq. 3's momentum balance where p_r differs from cell to
+/// cell and the gas over the surface is colder than it: the recoil on the metal, p_r at the
+/// faces times ∇G, must take the surface's p_r (the metal's), as the reaction on the vapour,
+/// Σ p_r(T_i) A_i n_i over the V cells, does.
+fn evaporation_uneven(out: &mut Outcome) -> Result<(), String> {
+    let name = "evaporation-flat";
+    let (mut sim, _, rate, _) = run_evaporating_layer(name, &evaporation_uneven_case())?;
+    let m = sim.setup.metal.clone();
+    let p0 = sim.setup.case.boundaries.ambient_pressure;
+    let g = sim.setup.grid.clone();
+    let half = 0.5 * g.n[0] as f64 * g.cell * g.n[1] as f64 * g.cell;
+    let expected: f64 = UNEVEN_METAL.iter().map(|&t| eq19_written_out(&m, p0, t) * half).sum();
+    out.checks.push(Check::relative(
+        name,
+        "unevenly hot surface (3300 K and 3500 K strips): metal mass loss rate against Eq. 19 per strip",
+        "kg/s",
+        expected,
+        rate,
+        0.01,
+    ));
+    let ev = sim.evaporation.as_ref().ok_or("evaporation-flat: evaporation is off")?;
+    let vol = g.cell_volume();
+    let on_vapor: f64 = (0..g.len()).map(|c| ev.vapor_force[2][c]).sum::<f64>() * vol;
+    let p_r_footprint: f64 = UNEVEN_METAL.iter().map(|&t| m.recoil_pressure(t, p0) * half).sum();
+    let metal_now = sim.state.metal.clone();
+    let flow = sim.flow.take().ok_or("evaporation-flat: no flow solver")?;
+    let on_metal = flow.net_recoil_force(&metal_now);
+    sim.flow = Some(flow);
+    let reaction = -on_vapor / p_r_footprint;
+    out.checks.push(Check::relative(
+        name,
+        "unevenly hot surface: reaction on the vapour (Eq. 3), / Σ p_r(T_strip) × strip",
+        "1",
+        1.0,
+        -reaction,
+        1e-3,
+    ));
+    let imbalance = (on_metal[2] + on_vapor) / p_r_footprint;
+    out.checks.push(Check::bound(
+        name,
+        "unevenly hot surface, gas 300–500 K colder: recoil on the metal + reaction on the vapour (Eq. 3), / Σ p_r × strip",
+        "1",
+        0.0,
+        imbalance,
+        imbalance.abs(),
+        1e-4,
+    ));
+    // the surface cells keep their temperatures (k ≈ 0), so the references hold
+    let top = (0..g.n[2]).rev().find(|&k| sim.state.metal[g.idx(0, 0, k)] > 0.5).unwrap_or(0);
+    let drift = (0..g.n[0])
+        .map(|i| {
+            let strip = if (i as f64 + 0.5) * g.cell < 5e-5 { UNEVEN_METAL[1] } else { UNEVEN_METAL[0] };
+            (sim.state.temperature[g.idx(i, 0, top)] - strip).abs()
+        })
+        .fold(0.0, f64::max);
+    out.notes.push(format!(
+        "Unevenly hot surface: recoil on the metal {:.6e} N, reaction on the vapour {on_vapor:.6e} N, Σ p_r × strip {p_r_footprint:.6e} N \
+         (the mean of the two cells' p_r at the faces would give {:.6e} N on the metal); surface cells within {drift:.2e} K of their strip",
+        on_metal[2],
+        -UNEVEN_METAL.iter().map(|&t| 0.5 * (m.recoil_pressure(t, p0) + m.recoil_pressure(UNEVEN_GAS, p0)) * half).sum::<f64>(),
+    ));
+    Ok(())
+}
+
 /// The grooved surface of [`evaporation_groove_case`]: the mass loss rate against Eq. 19 over
 /// the true surface (flat part plus half circle, per unit depth 100 − 60 + 30π µm), and Eq. 3's
 /// momentum balance on a curved surface. At a uniform p_r the recoil on the metal telescopes
@@ -1749,20 +1855,27 @@ fn evaporation_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
         ev.report.generated_vapor_cells
     ));
     evaporation_groove(&mut out)?;
+    evaporation_uneven(&mut out)?;
     Ok(out)
 }
 
-/// A 2D liquid Ti-6Al-4V layer (400 µm wide, 250 µm deep, `cell` m cells, open top) at 2000 K
-/// with a strip |x − 200 µm| < 50 µm at 3500 K from 15 µm below the surface up, σ = 0, no
-/// gravity, conduction negligible (k = 1e-3 W/(m K), so the strip keeps its temperature),
-/// recoil only (no Marangoni, no evaporation, no losses), for 3 µs.
+/// Width of the hot spot of [`recoil_depression`]: the recoil pressure's excess over the
+/// far field is Δp exp(−(x − x_c)²/b²) with b = 50 µm, m.
+const RECOIL_SPOT: f64 = 1e-4;
+
+/// A 2D liquid Ti-6Al-4V layer (`RECOIL_WIDTH` wide, `RECOIL_DEPTH` deep, `cell` m cells,
+/// open top, as much gas above) at 2000 K, σ = 0, no gravity, conduction negligible
+/// (k = 1e-3 W/(m K), so each column keeps its temperature), recoil only (no Marangoni, no
+/// evaporation, no losses), for 3 µs. [`recoil_depression`] then heats the columns around
+/// the centre so that the recoil pressure has a Gaussian excess (the case file has no region
+/// for that).
 pub fn recoil_depression_case(cell: f64) -> String {
     format!(
-        r#"title = "recoil-driven depression under a hot strip"
+        r#"title = "recoil-driven depression under a hot spot"
 [domain]
-size = [4e-4, {cell:e}, 3e-4]
+size = [{width:e}, {cell:e}, {height:e}]
 cell = {cell:e}
-substrate_top = 2.5e-4
+substrate_top = {depth:e}
 [boundaries]
 z_max = "outflow"
 ambient_temperature = 2000.0
@@ -1770,18 +1883,6 @@ ambient_temperature = 2000.0
 end = 3e-6
 max_dt = {dt:e}
 output_every = 1e-6
-[[initial.region]]
-shape = "box"
-min = [1.5e-4, -1.0, 2.35e-4]
-max = [2.5e-4, 1.0, 2.5e-4]
-phase = "metal"
-temperature = 3500.0
-[[initial.region]]
-shape = "box"
-min = [1.5e-4, -1.0, 2.5e-4]
-max = [2.5e-4, 1.0, 1.0]
-phase = "gas"
-temperature = 3500.0
 [materials.metal]
 base = "Ti6Al4V"
 conductivity = 1e-3
@@ -1799,47 +1900,72 @@ gravity = [0.0, 0.0, 0.0]
 fields = false
 plots = false
 "#,
+        width = RECOIL_WIDTH,
+        depth = RECOIL_DEPTH,
+        height = RECOIL_DEPTH + 0.25 * RECOIL_WIDTH,
         dt = 4e-3 * cell
     )
 }
 
-/// The early response of a deep inviscid liquid to a pressure p suddenly applied on a strip
-/// of half-width a (the pressure-impulse problem: φ = −p t/ρ on the strip, 0 on the free
-/// surface elsewhere, Poisson's integral in the half-plane): the surface at the strip's
-/// centre sinks at w = 2 p t/(π ρ a), so the depression depth is d = p t²/(π ρ a) while
-/// d ≪ a and t ≪ a²/ν.
+/// Domain of [`recoil_depression_case`]: width and liquid depth, m.
+const RECOIL_WIDTH: f64 = 1.6e-3;
+const RECOIL_DEPTH: f64 = 5e-4;
+
+/// The early response of a deep inviscid liquid to a surface pressure p_s(x) suddenly
+/// applied (the pressure-impulse problem): φ = −p_s t/ρ on the surface, harmonic below, so
+/// the surface moves at w = ∂φ/∂z = −(t/ρ) H[p_s′] (H the Hilbert transform), at the centre
+/// w = (t/πρ) ∫ p_s′(s)/s ds. For p_s = Δp exp(−s²/b²) that is w = −2Δp t/(√π ρ b): the
+/// depression at the centre is d = Δp t²/(√π ρ b) while d ≪ b and t ≪ b²/ν. The columns
+/// (metal and gas) are heated to the temperature whose p_r(T) is p_r(2000 K) plus the
+/// Gaussian, up to 3500 K at the centre.
 fn recoil_depression(size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
     let mut out = Outcome::default();
     let name = "recoil-depression";
     let cell = if size == Size::Ci { 5e-6 } else { 2.5e-6 };
     let setup = load_str(&recoil_depression_case(cell), name).map_err(|e| format!("{name}: {e}"))?;
     let mut sim = Simulation::new(setup);
-    let (a, t_hot) = (5e-5, 3500.0);
-    // the depth of the two columns at the strip's centre (the edges, where the pressure
-    // impulse's velocity is singular, sink faster: the deepest column is not the measure)
+    let m = sim.setup.metal.clone();
+    let p0 = sim.setup.case.boundaries.ambient_pressure;
+    let (t_far, t_peak, b, centre) = (2000.0, 3500.0, RECOIL_SPOT, 0.5 * RECOIL_WIDTH);
+    let (p_far, dp) = (m.recoil_pressure(t_far, p0), m.recoil_pressure(t_peak, p0) - m.recoil_pressure(t_far, p0));
+    // p_r(T) = 0.54 p0 exp(L_v M (1/T_LV − 1/T)/R), inverted
+    let k = m.latent_heat_vaporization * m.molar_mass / crate::materials::GAS_CONSTANT;
+    let temperature_for = |p: f64| 1.0 / (1.0 / m.boiling - (p / (0.54 * p0)).ln() / k);
+    let g = sim.setup.grid.clone();
+    for kz in 0..g.n[2] {
+        for i in 0..g.n[0] {
+            let x = g.center(i, 0, kz)[0] - centre;
+            sim.state.temperature[g.idx(i, 0, kz)] = temperature_for(p_far + dp * (-(x * x) / (b * b)).exp());
+        }
+    }
+    sim.restart_temperature();
+    // the depth of the two columns at the centre
     let centre_depth = |s: &Simulation| {
         let g = &s.setup.grid;
-        let column = |i: usize| 2.5e-4 - (0..g.n[2]).map(|k| s.state.metal[g.idx(i, 0, k)]).sum::<f64>() * g.cell;
-        // (at 1 µs the depth is a twentieth of a cell: the checks start at 2 µs)
+        let column = |i: usize| RECOIL_DEPTH - (0..g.n[2]).map(|k| s.state.metal[g.idx(i, 0, k)]).sum::<f64>() * g.cell;
+        // (at 1 µs the depth is a fifteenth of a 5 µm cell: the checks start at 2 µs)
         0.5 * (column(g.n[0] / 2 - 1) + column(g.n[0] / 2))
     };
     let (rows, _) = drive_recording(name, &mut sim, |s| (s.state.time, centre_depth(s)))?;
-    let m = &sim.setup.metal;
-    let p0 = sim.setup.case.boundaries.ambient_pressure;
-    let dp = m.recoil_pressure(t_hot, p0) - m.recoil_pressure(2000.0, p0);
     let rho = sim.flow.as_ref().map_or(f64::NAN, |f| f.props.density[0]);
     for &(t, depth) in rows.iter().skip(2) {
-        let expected = dp * t * t / (std::f64::consts::PI * rho * a);
+        let expected = dp * t * t / (std::f64::consts::PI.sqrt() * rho * b);
         out.checks.push(Check::relative(
             name,
-            &format!("depth at the strip's centre at t = {:.0} µs ({} µm cells)", t * 1e6, cell * 1e6),
+            &format!("depth at the hot spot's centre at t = {:.0} µs ({} µm cells)", t * 1e6, cell * 1e6),
             "m",
             expected,
             depth,
-            0.12,
+            0.05,
         ));
     }
-    out.notes.push(format!("Δp_r = {dp:.4e} Pa (3500 K against 2000 K), ρ = {rho:.1} kg/m³, a = 50 µm; {} steps", sim.state.step));
+    out.notes.push(format!(
+        "Δp_r = {dp:.4e} Pa (3500 K against 2000 K), b = {:.0} µm, ρ = {rho:.1} kg/m³; depths at 1 µs: {:.4e} m against {:.4e} m; {} steps",
+        b * 1e6,
+        rows.get(1).map_or(f64::NAN, |r| r.1),
+        dp * 1e-12 / (std::f64::consts::PI.sqrt() * rho * b),
+        sim.state.step
+    ));
     Ok(out)
 }
 
