@@ -1943,7 +1943,7 @@ fn recoil_depression(size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
     let centre_depth = |s: &Simulation| {
         let g = &s.setup.grid;
         let column = |i: usize| RECOIL_DEPTH - (0..g.n[2]).map(|k| s.state.metal[g.idx(i, 0, k)]).sum::<f64>() * g.cell;
-        // (at 1 µs the depth is a fifteenth of a 5 µm cell: the checks start at 2 µs)
+        // (at 1 µs the depth is 4 % of a 5 µm cell: the checks start at 2 µs)
         0.5 * (column(g.n[0] / 2 - 1) + column(g.n[0] / 2))
     };
     let (rows, _) = drive_recording(name, &mut sim, |s| (s.state.time, centre_depth(s)))?;
