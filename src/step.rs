@@ -265,17 +265,15 @@ impl Simulation {
                 .collect(),
             None => Vec::new(),
         };
-        let (out, evaporation) = self.thermal.advect(
-            &phases,
-            &s.flux,
-            faces,
-            (&start.metal, &start.vapor),
-            &transfer,
+        let step = crate::thermal::PhaseTransport {
+            flux: &s.flux,
+            face_volumes: faces,
+            before: (&start.metal, &start.vapor),
+            transfer: &transfer,
             dt,
-            t_in,
-            &mut s.temperature,
-            &mut s.enthalpy,
-        );
+            inflow_temperature: t_in,
+        };
+        let (out, evaporation) = self.thermal.advect(&phases, &step, &mut s.temperature, &mut s.enthalpy);
         s.budget.advected_out += self.comm.sum(out);
         s.budget.evaporation += self.comm.sum(evaporation);
         self.comm.exchange_halos(&self.setup.grid, &mut s.temperature);

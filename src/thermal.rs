@@ -70,6 +70,24 @@ pub struct ThermalParams {
     pub face_temperature: [Option<f64>; 6],
 }
 
+/// What the phases did in a step, as the energy advection ([`ThermalSolver::advect`]) reads it.
+#[derive(Clone, Copy)]
+pub struct PhaseTransport<'a> {
+    /// Volumetric flux through each face, m³/s along +axis (the low face of each cell).
+    pub flux: &'a [Vec<f64>; 3],
+    /// Metal and vapour volumes through each face in the step, m³ along +axis.
+    pub face_volumes: &'a [[Vec<f64>; 3]; 2],
+    /// Metal and vapour fractions at the step start.
+    pub before: (&'a [f64], &'a [f64]),
+    /// Evaporation's mass transfer: (cell, metal fraction removed, vapour fraction added,
+    /// enthalpy per volume of the vapour formed (J/m³)).
+    pub transfer: &'a [(usize, f64, f64, f64)],
+    /// The step, s.
+    pub dt: f64,
+    /// Temperature of the ambient gas that open faces let in, K.
+    pub inflow_temperature: f64,
+}
+
 /// The phases of the cells and their tables.
 pub struct Phases<'a> {
     /// Metal volume fraction α_1 (overall α′_1 once powder exists), halos filled.
@@ -473,14 +491,14 @@ impl ThermalSolver {
     /// so energy moves with the phase that carries it (a cell's gas does not receive the
     /// metal's enthalpy when the interface passes) and a uniform temperature stays uniform.
     /// Where the VOF step's bounding changed a fraction beyond what its face volumes moved
-    /// (α^{n+1} ≠ α^n − Σ±ΔV/V, from `before` = (metal, vapour) at the step start), that
+    /// (α^{n+1} ≠ α^n − Σ±ΔV/V, from `step.before` = (metal, vapour) at the step start), that
     /// volume is given its phase's enthalpy at the cell's temperature in place of gas, so the
     /// bounding changes mass (as the mass errors report) but never the temperature.
-    /// Open (outflow) faces let ambient gas in at `inflow_temperature` (K) and whatever
+    /// Open (outflow) faces let ambient gas in at `step.inflow_temperature` (K) and whatever
     /// leaves out. `phases` holds the fractions after the advection. Needs a step Courant
     /// number of at most 1.
     ///
-    /// Evaporation's mass transfer, `transfer` = (cell, metal fraction removed, vapour
+    /// Evaporation's mass transfer, `step.transfer` = (cell, metal fraction removed, vapour
     /// fraction added, enthalpy per volume of the vapour formed (J/m³)): the metal leaves
     /// with its enthalpy at the cell's temperature and the vapour brings its own (Eq. 4);
     /// the gas they displace or let in moved with the face fluxes, whose divergence carries
@@ -492,32 +510,22 @@ impl ThermalSolver {
     /// 1/n of every face volume and of the transfer, between fractions interpolated linearly
     /// from the step's start to its end — which is exactly what 1/n of the face volumes does
     /// to them, so each sub-step is the Courant ≤ 1 transport above.
-    #[allow(clippy::too_many_arguments)]
-    pub fn advect(
-        &mut self,
-        phases: &Phases,
-        flux: &[Vec<f64>; 3],
-        face_volumes: &[[Vec<f64>; 3]; 2],
-        before: (&[f64], &[f64]),
-        transfer: &[(usize, f64, f64, f64)],
-        dt: f64,
-        inflow_temperature: f64,
-        temperature: &mut [f64],
-        enthalpy: &mut [f64],
-    ) -> (f64, f64) {
+    pub fn advect(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &mut [f64], enthalpy: &mut [f64]) -> (f64, f64) {
         let g = self.grid.clone();
-        let courant = crate::vof::isoadvector::courant(&g, flux, dt);
+        let courant = crate::vof::isoadvector::courant(&g, step.flux, step.dt);
         let subs = courant.ceil().max(1.0) as usize;
         if subs == 1 {
-            return self.advect_once(phases, flux, face_volumes, before, transfer, dt, inflow_temperature, temperature, enthalpy);
+            return self.advect_once(phases, step, temperature, enthalpy);
         }
+        let (face_volumes, before) = (step.face_volumes, step.before);
         let lerp = |a: &[f64], b: &[f64], w: f64, out: &mut Vec<f64>| {
             out.clear();
             out.extend(a.iter().zip(b).map(|(x, y)| x + w * (y - x)));
         };
         let scaled = |f: &[Vec<f64>; 3]| -> [Vec<f64>; 3] { [0, 1, 2].map(|a| f[a].iter().map(|v| v / subs as f64).collect()) };
         let faces = [scaled(&face_volumes[0]), scaled(&face_volumes[1])];
-        let part: Vec<(usize, f64, f64, f64)> = transfer.iter().map(|&(c, r, a, e)| (c, r / subs as f64, a / subs as f64, e)).collect();
+        let part: Vec<(usize, f64, f64, f64)> =
+            step.transfer.iter().map(|&(c, r, a, e)| (c, r / subs as f64, a / subs as f64, e)).collect();
         let (mut m0, mut v0, mut m1, mut v1, mut gas) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let (mut out, mut evaporation) = (0.0, 0.0);
         for m in 0..subs {
@@ -529,8 +537,8 @@ impl ThermalSolver {
             gas.clear();
             gas.extend(m1.iter().zip(&v1).map(|(a, b)| 1.0 - a - b));
             let sub = Phases { metal: &m1, gas: &gas, vapor: &v1, ..*phases };
-            let (o, e) =
-                self.advect_once(&sub, flux, &faces, (&m0, &v0), &part, dt / subs as f64, inflow_temperature, temperature, enthalpy);
+            let sub_step = PhaseTransport { face_volumes: &faces, before: (&m0, &v0), transfer: &part, dt: step.dt / subs as f64, ..*step };
+            let (o, e) = self.advect_once(&sub, &sub_step, temperature, enthalpy);
             out += o;
             evaporation += e;
         }
@@ -538,19 +546,8 @@ impl ThermalSolver {
     }
 
     /// One transport of [`ThermalSolver::advect`] at a step Courant number of at most 1.
-    #[allow(clippy::too_many_arguments)]
-    fn advect_once(
-        &mut self,
-        phases: &Phases,
-        flux: &[Vec<f64>; 3],
-        face_volumes: &[[Vec<f64>; 3]; 2],
-        before: (&[f64], &[f64]),
-        transfer: &[(usize, f64, f64, f64)],
-        dt: f64,
-        inflow_temperature: f64,
-        temperature: &mut [f64],
-        enthalpy: &mut [f64],
-    ) -> (f64, f64) {
+    fn advect_once(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &mut [f64], enthalpy: &mut [f64]) -> (f64, f64) {
+        let PhaseTransport { flux, face_volumes, before, transfer, dt, inflow_temperature } = *step;
         let g = self.grid.clone();
         let n = g.n;
         let s = g.stride();
@@ -1394,7 +1391,15 @@ mod tests {
             let e0 = enthalpy.clone();
             let t0 = temperature.clone();
             let phases = Phases { metal: &after_metal, gas: &gas, vapor: &vapor, ..start };
-            solver.advect(&phases, &flux, &faces, (&before_metal, &vapor), &[], dt, 300.0, &mut temperature, &mut enthalpy);
+            let step = PhaseTransport {
+                flux: &flux,
+                face_volumes: &faces,
+                before: (&before_metal, &vapor),
+                transfer: &[],
+                dt,
+                inflow_temperature: 300.0,
+            };
+            solver.advect(&phases, &step, &mut temperature, &mut enthalpy);
             // what each place would hold if its mist left with its own enthalpy and the
             // argon moved at its donors' temperatures
             let expected: Vec<f64> = (0..n - 1)
