@@ -953,14 +953,7 @@ mod tests {
         sim.drive(|_| Ok::<(), ()>(()), |_| {}).unwrap();
         assert!(sim.last_vof.courant > 2.0, "the steps ran at Courant {}", sim.last_vof.courant);
         let g = &sim.setup.grid;
-        let mut worst: f64 = 0.0;
-        for k in 0..g.n[2] {
-            for j in 0..g.n[1] {
-                for c in g.row(j, k) {
-                    worst = worst.max((sim.state.temperature[c] - 1500.0).abs());
-                }
-            }
-        }
+        let worst = crate::validate::cases::largest_temperature_deviation(&sim, 1500.0);
         assert!(worst < 1e-6, "largest |T − 1500 K| = {worst:e}");
         // a closed periodic box without sources: the enthalpy is conserved
         let drift = (sim.state.total_enthalpy(g) - sim.state.budget.initial) / sim.state.budget.initial;

@@ -850,20 +850,18 @@ pub fn slab_moments(sim: &Simulation, near: f64) -> (f64, f64, f64) {
     (m0, c, m2 / m0 - c * c)
 }
 
+/// The largest |T − `t`| over the interior cells, K.
+pub(crate) fn largest_temperature_deviation(sim: &Simulation, t: f64) -> f64 {
+    let g = &sim.setup.grid;
+    (0..g.n[2]).flat_map(|k| (0..g.n[1]).flat_map(move |j| g.row(j, k))).map(|c| (sim.state.temperature[c] - t).abs()).fold(0.0, f64::max)
+}
+
 fn energy_advection(_size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
     let mut out = Outcome::default();
     // (a) A uniform temperature stays uniform while the interface moves: the metal's
     // enthalpy moves with the metal, the gas's with the gas (ρC differs 2000-fold).
     let (sim, rows) = simulate("energy-advection", &uniform_temperature_case())?;
-    let g = &sim.setup.grid;
-    let mut worst: f64 = 0.0;
-    for k in 0..g.n[2] {
-        for j in 0..g.n[1] {
-            for c in g.row(j, k) {
-                worst = worst.max((sim.state.temperature[c] - 1500.0).abs());
-            }
-        }
-    }
+    let worst = largest_temperature_deviation(&sim, 1500.0);
     out.checks.push(Check::bound(
         "energy-advection",
         "uniform T through a moving interface: max |T − 1500 K|",
@@ -874,7 +872,7 @@ fn energy_advection(_size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
         1e-6,
     ));
     let energy = rows.last().map_or(f64::NAN, |m| m.energy_error);
-    let drift = sim.state.total_enthalpy(g) / sim.state.budget.initial - 1.0;
+    let drift = sim.state.total_enthalpy(&sim.setup.grid) / sim.state.budget.initial - 1.0;
     out.checks.push(Check::bound("energy-advection", "uniform T: relative enthalpy drift", "1", 0.0, drift, drift.abs(), 1e-12));
     out.notes.push(format!("uniform T: {} steps, energy error {energy:.1e}", sim.state.step));
     // (b) Advection-diffusion of a slab: the excess energy is conserved, its centroid moves
