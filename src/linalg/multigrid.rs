@@ -46,7 +46,7 @@ impl Default for MultigridParams {
             coarsest_cells: 64,
             coarsest_sweeps: 24,
             coarse_face_scale: 0.5,
-            fine_sweeps: std::env::var("KH_FINE").ok().and_then(|v| v.parse().ok()),
+            fine_sweeps: None,
         }
     }
 }
