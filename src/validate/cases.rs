@@ -1616,6 +1616,48 @@ conductivity = 1e-3
         )
 }
 
+/// [`evaporation_uneven_case`] with the temperature varying within the interface's cells
+/// instead: the surface halfway up a cell (α₁ = ½) at 3500 K over the bulk at 3300 K, the
+/// argon above at 3000 K, so the recoil's faces (bulk | interface, interface | gas) and the
+/// two V cells (the bulk cell's metal also exceeds its neighbour's) each see two temperatures.
+pub fn evaporation_layered_case() -> String {
+    evaporation_flat_case()
+        .replace("title = \"evaporation of a flat surface\"", "title = \"evaporation of a surface hotter than its bulk\"")
+        .replace("end = 2e-6\nmax_dt = 4e-8\noutput_every = 1e-6", "end = 2e-7\nmax_dt = 1e-8\noutput_every = 1e-7")
+        + &format!(
+            r#"
+[[initial.region]]
+shape = "box"
+min = [-1.0, -1.0, 1e-4]
+max = [1.0, 1.0, 1.025e-4]
+phase = "metal"
+temperature = {hot:.1}
+[[initial.region]]
+shape = "box"
+min = [-1.0, -1.0, 1.025e-4]
+max = [1.0, 1.0, 1.05e-4]
+phase = "gas"
+temperature = {hot:.1}
+[[initial.region]]
+shape = "box"
+min = [-1.0, -1.0, 1.05e-4]
+max = [1.0, 1.0, 1.0]
+phase = "gas"
+temperature = {UNEVEN_GAS:.1}
+[materials.metal]
+base = "Ti6Al4V"
+conductivity = 1e-3
+[materials.gas]
+base = "argon"
+conductivity = 1e-3
+[materials.vapor]
+base = "Ti6Al4V-vapor"
+conductivity = 1e-3
+"#,
+            hot = UNEVEN_METAL[1]
+        )
+}
+
 /// The unevenly hot surface of [`evaporation_uneven_case`]: the mass loss rate against Eq. 19
 /// summed over the two strips, and Eq. 3's momentum balance where p_r differs from cell to
 /// cell and the gas over the surface is colder than it: the recoil on the metal, p_r at the
@@ -1677,6 +1719,31 @@ fn evaporation_uneven(out: &mut Outcome) -> Result<(), String> {
          (the mean of the two cells' p_r at the faces would give {:.6e} N on the metal); surface cells within {drift:.2e} K of their strip",
         on_metal[2],
         -UNEVEN_METAL.iter().map(|&t| 0.5 * (m.recoil_pressure(t, p0) + m.recoil_pressure(UNEVEN_GAS, p0)) * half).sum::<f64>(),
+    ));
+    // the temperature varying within the interface's cells: the recoil on the metal against
+    // the reaction on the vapour, both from the simulation (no closed form for how the two
+    // V cells share the area)
+    let (mut sim, _, _, _) = run_evaporating_layer(name, &evaporation_layered_case())?;
+    let ev = sim.evaporation.as_ref().ok_or("evaporation-flat: evaporation is off")?;
+    let on_vapor: f64 = (0..g.len()).map(|c| ev.vapor_force[2][c]).sum::<f64>() * vol;
+    let metal_now = sim.state.metal.clone();
+    let flow = sim.flow.take().ok_or("evaporation-flat: no flow solver")?;
+    let on_metal = flow.net_recoil_force(&metal_now);
+    sim.flow = Some(flow);
+    let imbalance = (on_metal[2] + on_vapor) / on_vapor;
+    out.checks.push(Check::bound(
+        name,
+        "surface cell at 3500 K over a 3300 K bulk, gas at 3000 K: recoil on the metal + reaction on the vapour (Eq. 3), / reaction",
+        "1",
+        0.0,
+        imbalance,
+        imbalance.abs(),
+        1e-4,
+    ));
+    out.notes.push(format!(
+        "Surface hotter than its bulk: recoil on the metal {:.6e} N, reaction on the vapour {on_vapor:.6e} N ({:.4} × p_r(3500 K) × footprint)",
+        on_metal[2],
+        on_vapor / (m.recoil_pressure(UNEVEN_METAL[1], p0) * 2.0 * half)
     ));
     Ok(())
 }
