@@ -1550,6 +1550,27 @@ fn run_evaporating_layer(name: &str, text: &str) -> Result<(Simulation, f64, f64
     Ok((sim, flux, (v2 - v1) * rho_metal / (t2 - t1), last))
 }
 
+/// [`evaporation_flat_case`] titled `title` and run for 0.2 µs (steps of at most 1e-8 s), as
+/// the curved and unevenly hot variants are.
+fn short_evaporating_layer(title: &str) -> String {
+    evaporation_flat_case()
+        .replace("title = \"evaporation of a flat surface\"", &format!("title = \"{title}\""))
+        .replace("end = 2e-6\nmax_dt = 4e-8\noutput_every = 1e-6", "end = 2e-7\nmax_dt = 1e-8\noutput_every = 1e-7")
+}
+
+/// Conduction made negligible in every phase (k = 1e-3 W/(m K)), so each cell keeps the
+/// temperature it starts with: the case-file tail of the unevenly hot layers.
+const NO_CONDUCTION: &str = r#"[materials.metal]
+base = "Ti6Al4V"
+conductivity = 1e-3
+[materials.gas]
+base = "argon"
+conductivity = 1e-3
+[materials.vapor]
+base = "Ti6Al4V-vapor"
+conductivity = 1e-3
+"#;
+
 /// Radius of the groove of [`evaporation_groove_case`], m.
 const GROOVE_RADIUS: f64 = 30e-6;
 
@@ -1559,9 +1580,7 @@ const GROOVE_RADIUS: f64 = 30e-6;
 /// pressure and the vapour's converging reaction deform it within microseconds (by 2 µs a
 /// metal spike rises from its bottom at 5 µm cells, adding 17 % to the surface).
 pub fn evaporation_groove_case() -> String {
-    evaporation_flat_case()
-        .replace("title = \"evaporation of a flat surface\"", "title = \"evaporation of a grooved surface\"")
-        .replace("end = 2e-6\nmax_dt = 4e-8\noutput_every = 1e-6", "end = 2e-7\nmax_dt = 1e-8\noutput_every = 1e-7")
+    short_evaporating_layer("evaporation of a grooved surface")
         + &format!(
             r#"
 [[initial.region]]
@@ -1585,9 +1604,7 @@ const UNEVEN_GAS: f64 = 3000.0;
 /// cell face, so the interface is one metal cell against one gas cell 300–500 K colder.
 pub fn evaporation_uneven_case() -> String {
     let [cool, hot] = UNEVEN_METAL;
-    evaporation_flat_case()
-        .replace("title = \"evaporation of a flat surface\"", "title = \"evaporation of an unevenly hot surface\"")
-        .replace("end = 2e-6\nmax_dt = 4e-8\noutput_every = 1e-6", "end = 2e-7\nmax_dt = 1e-8\noutput_every = 1e-7")
+    short_evaporating_layer("evaporation of an unevenly hot surface")
         .replace("ambient_temperature = 3300.0", &format!("ambient_temperature = {cool:.1}"))
         + &format!(
             r#"
@@ -1603,17 +1620,9 @@ min = [-1.0, -1.0, 1e-4]
 max = [1.0, 1.0, 1.0]
 phase = "gas"
 temperature = {UNEVEN_GAS:.1}
-[materials.metal]
-base = "Ti6Al4V"
-conductivity = 1e-3
-[materials.gas]
-base = "argon"
-conductivity = 1e-3
-[materials.vapor]
-base = "Ti6Al4V-vapor"
-conductivity = 1e-3
 "#
         )
+        + NO_CONDUCTION
 }
 
 /// [`evaporation_uneven_case`] with the temperature varying within the interface's cells
@@ -1621,9 +1630,7 @@ conductivity = 1e-3
 /// argon above at 3000 K, so the recoil's faces (bulk | interface, interface | gas) and the
 /// two V cells (the bulk cell's metal also exceeds its neighbour's) each see two temperatures.
 pub fn evaporation_layered_case() -> String {
-    evaporation_flat_case()
-        .replace("title = \"evaporation of a flat surface\"", "title = \"evaporation of a surface hotter than its bulk\"")
-        .replace("end = 2e-6\nmax_dt = 4e-8\noutput_every = 1e-6", "end = 2e-7\nmax_dt = 1e-8\noutput_every = 1e-7")
+    short_evaporating_layer("evaporation of a surface hotter than its bulk")
         + &format!(
             r#"
 [[initial.region]]
@@ -1644,18 +1651,10 @@ min = [-1.0, -1.0, 1.05e-4]
 max = [1.0, 1.0, 1.0]
 phase = "gas"
 temperature = {UNEVEN_GAS:.1}
-[materials.metal]
-base = "Ti6Al4V"
-conductivity = 1e-3
-[materials.gas]
-base = "argon"
-conductivity = 1e-3
-[materials.vapor]
-base = "Ti6Al4V-vapor"
-conductivity = 1e-3
 "#,
             hot = UNEVEN_METAL[1]
         )
+        + NO_CONDUCTION
 }
 
 /// The unevenly hot surface of [`evaporation_uneven_case`]: the mass loss rate against Eq. 19
