@@ -270,8 +270,8 @@ pub fn evaporative_flux_and_slope(t: f64, p0: f64, lv: f64, m: f64, t_lv: f64) -
     (q, q * (lv * m / (GAS_CONSTANT * t * t) - 0.5 / t))
 }
 
-/// Sweeps over the cells on a loop of flow-through cells before their values are taken as
-/// settled (a relative change of 1e-12); the flow-through cells of a step are a few.
+/// Most sweeps over the cells on a loop of flow-through cells; they stop once no value changes
+/// by more than 1e-12 (relative).
 const LOOP_SWEEPS: usize = 200;
 
 /// Settles the enthalpies with which the flow-through cells of the energy advection let their
