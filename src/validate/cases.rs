@@ -1571,6 +1571,17 @@ base = "Ti6Al4V-vapor"
 conductivity = 1e-3
 "#;
 
+/// Eq. 3's two sides at the end of an evaporating run, N: the recoil on the metal
+/// (Σ over the faces of p_r ∇G V, `net_recoil_force`) and the reaction on the generated vapour
+/// (Σ_k (F_v)_k V), each along x, y, z.
+fn recoil_and_reaction(sim: &Simulation, name: &str) -> Result<([f64; 3], [f64; 3]), String> {
+    let ev = sim.evaporation.as_ref().ok_or(format!("{name}: evaporation is off"))?;
+    let flow = sim.flow.as_ref().ok_or(format!("{name}: no flow solver"))?;
+    let vol = sim.setup.grid.cell_volume();
+    let on_vapor = [0, 1, 2].map(|a| ev.vapor_force[a].iter().sum::<f64>() * vol);
+    Ok((flow.net_recoil_force(&sim.state.metal), on_vapor))
+}
+
 /// Radius of the groove of [`evaporation_groove_case`], m.
 const GROOVE_RADIUS: f64 = 30e-6;
 
@@ -1664,7 +1675,7 @@ temperature = {UNEVEN_GAS:.1}
 /// Σ p_r(T_i) A_i n_i over the V cells, does.
 fn evaporation_uneven(out: &mut Outcome) -> Result<(), String> {
     let name = "evaporation-flat";
-    let (mut sim, _, rate, _) = run_evaporating_layer(name, &evaporation_uneven_case())?;
+    let (sim, _, rate, _) = run_evaporating_layer(name, &evaporation_uneven_case())?;
     let m = sim.setup.metal.clone();
     let p0 = sim.setup.case.boundaries.ambient_pressure;
     let g = sim.setup.grid.clone();
@@ -1678,21 +1689,15 @@ fn evaporation_uneven(out: &mut Outcome) -> Result<(), String> {
         rate,
         0.01,
     ));
-    let ev = sim.evaporation.as_ref().ok_or("evaporation-flat: evaporation is off")?;
-    let vol = g.cell_volume();
-    let on_vapor: f64 = (0..g.len()).map(|c| ev.vapor_force[2][c]).sum::<f64>() * vol;
+    let (on_metal, on_vapor) = recoil_and_reaction(&sim, name)?;
+    let on_vapor = on_vapor[2];
     let p_r_footprint: f64 = UNEVEN_METAL.iter().map(|&t| m.recoil_pressure(t, p0) * half).sum();
-    let metal_now = sim.state.metal.clone();
-    let flow = sim.flow.take().ok_or("evaporation-flat: no flow solver")?;
-    let on_metal = flow.net_recoil_force(&metal_now);
-    sim.flow = Some(flow);
-    let reaction = -on_vapor / p_r_footprint;
     out.checks.push(Check::relative(
         name,
         "unevenly hot surface: reaction on the vapour (Eq. 3), / Σ p_r(T_strip) × strip",
         "1",
         1.0,
-        -reaction,
+        on_vapor / p_r_footprint,
         1e-3,
     ));
     let imbalance = (on_metal[2] + on_vapor) / p_r_footprint;
@@ -1722,13 +1727,9 @@ fn evaporation_uneven(out: &mut Outcome) -> Result<(), String> {
     // the temperature varying within the interface's cells: the recoil on the metal against
     // the reaction on the vapour, both from the simulation (no closed form for how the two
     // V cells share the area)
-    let (mut sim, _, _, _) = run_evaporating_layer(name, &evaporation_layered_case())?;
-    let ev = sim.evaporation.as_ref().ok_or("evaporation-flat: evaporation is off")?;
-    let on_vapor: f64 = (0..g.len()).map(|c| ev.vapor_force[2][c]).sum::<f64>() * vol;
-    let metal_now = sim.state.metal.clone();
-    let flow = sim.flow.take().ok_or("evaporation-flat: no flow solver")?;
-    let on_metal = flow.net_recoil_force(&metal_now);
-    sim.flow = Some(flow);
+    let (sim, _, _, _) = run_evaporating_layer(name, &evaporation_layered_case())?;
+    let (on_metal, on_vapor) = recoil_and_reaction(&sim, name)?;
+    let on_vapor = on_vapor[2];
     let imbalance = (on_metal[2] + on_vapor) / on_vapor;
     out.checks.push(Check::bound(
         name,
@@ -1784,13 +1785,12 @@ fn evaporation_groove(out: &mut Outcome) -> Result<(), String> {
         last.mass_error_vapor.abs(),
         1e-3,
     ));
-    let vol = g.cell_volume();
-    let on_vapor = [0, 2].map(|a| (0..g.len()).map(|c| ev.vapor_force[a][c]).sum::<f64>() * vol);
+    let (on_metal, reaction) = recoil_and_reaction(&sim, name)?;
+    let on_vapor = [reaction[0], reaction[2]];
     let p_r = m.recoil_pressure(t, p0);
     let metal_now = sim.state.metal.clone();
     let mut flow = sim.flow.take().ok_or("evaporation-flat: no flow solver")?;
     let (with_capillary, _) = flow.net_surface_force(&metal_now);
-    let on_metal = flow.net_recoil_force(&metal_now);
     sim.flow = Some(flow);
     let reaction = on_vapor[1] / (p_r * footprint);
     out.checks.push(Check::relative(
