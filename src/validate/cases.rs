@@ -1540,8 +1540,19 @@ fn eq19_written_out(m: &crate::materials::Material, p0: f64, t: f64) -> f64 {
 /// simulation, Eq. 19's flux written out (kg/(m² s)), the metal mass loss rate over the last
 /// output interval (kg/s; the transfer starts one step after the rates) and the last metrics.
 fn run_evaporating_layer(name: &str, text: &str) -> Result<(Simulation, f64, f64, crate::io::Metrics), String> {
+    run_prepared_evaporating_layer(name, text, |_| {})
+}
+
+/// [`run_evaporating_layer`] with `prepare` applied to the simulation before it runs (to set
+/// temperatures the case file's regions cannot).
+fn run_prepared_evaporating_layer(
+    name: &str,
+    text: &str,
+    prepare: impl FnOnce(&mut Simulation),
+) -> Result<(Simulation, f64, f64, crate::io::Metrics), String> {
     let setup = load_str(text, name).map_err(|e| format!("{name}: {e}"))?;
     let mut sim = Simulation::new(setup);
+    prepare(&mut sim);
     let (rows, _) = drive_recording(name, &mut sim, |s| (s.state.time, s.state.evaporated_volume, s.metrics()))?;
     let flux = eq19_written_out(&sim.setup.metal, sim.setup.case.boundaries.ambient_pressure, 3300.0);
     let rho_metal = sim.evaporation.as_ref().ok_or(format!("{name}: evaporation is off"))?.params.metal_density;
@@ -1603,6 +1614,13 @@ height = 5e-6
 phase = "gas"
 "#
         )
+}
+
+/// [`evaporation_groove_case`] with conduction made negligible, for the unevenly hot groove of
+/// [`evaporation_uneven_groove`] (which sets the temperatures: the case file's regions mix a
+/// region's temperature into cut cells by volume, which would cool the surface cells).
+pub fn evaporation_uneven_groove_case() -> String {
+    evaporation_groove_case().replace("evaporation of a grooved surface", "evaporation of an unevenly hot grooved surface") + NO_CONDUCTION
 }
 
 /// Temperatures of [`evaporation_uneven_case`]: the metal's two strips and the gas above, K.
@@ -1842,6 +1860,101 @@ fn evaporation_groove(out: &mut Outcome) -> Result<(), String> {
     Ok(())
 }
 
+/// The groove of [`evaporation_groove_case`] unevenly hot: every cell holding metal at 3500 K
+/// left of the groove's axis (x < 50 µm) and 3300 K right of it, the cells without metal
+/// (the argon, in the groove too) at 3000 K, conduction negligible, for 0.2 µs. A curved
+/// surface on which p_r differs between the two walls, so the recoil no longer telescopes
+/// along z and has a net part across the groove: on the metal −∮ p_r n dA, along z
+/// −Σ p_r(T_half) × half footprint and along x −(p_r(3500 K) − p_r(3300 K)) R × depth (each
+/// wall's projection on the plane x = const is R × depth, its normal into the gas pointing
+/// to the axis). Eq. 3: the reaction on the generated vapour must balance both components.
+/// (The generated vapour, tens of µm of it in 0.2 µs at 3500 K, fills the gas cells over the
+/// surface at the metal's temperature, so unlike [`evaporation_uneven`] the gas next to the
+/// surface is not colder by the end: this is the curvature and the unevenness together.)
+fn evaporation_uneven_groove(out: &mut Outcome) -> Result<(), String> {
+    let name = "evaporation-flat";
+    let [cool, hot] = UNEVEN_METAL;
+    let (sim, _, rate, _) = run_prepared_evaporating_layer(name, &evaporation_uneven_groove_case(), |sim| {
+        let g = sim.setup.grid.clone();
+        for k in 0..g.n[2] {
+            for i in 0..g.n[0] {
+                let c = g.idx(i, 0, k);
+                let strip = if g.center(i, 0, k)[0] < 5e-5 { hot } else { cool };
+                sim.state.temperature[c] = if sim.state.metal[c] > 0.0 { strip } else { UNEVEN_GAS };
+            }
+        }
+        sim.restart_temperature();
+    })?;
+    let m = sim.setup.metal.clone();
+    let p0 = sim.setup.case.boundaries.ambient_pressure;
+    let g = sim.setup.grid.clone();
+    let depth = g.n[1] as f64 * g.cell;
+    let half_width = 0.5 * g.n[0] as f64 * g.cell;
+    // each half: its flat part and a quarter circle
+    let half_surface = (half_width - GROOVE_RADIUS + 0.5 * std::f64::consts::PI * GROOVE_RADIUS) * depth;
+    let expected: f64 = UNEVEN_METAL.iter().map(|&t| eq19_written_out(&m, p0, t) * half_surface).sum();
+    out.checks.push(Check::relative(
+        name,
+        "unevenly hot groove (walls at 3500 K and 3300 K): metal mass loss rate against Eq. 19 over each half's true surface",
+        "kg/s",
+        expected,
+        rate,
+        // as for the uniform groove: the cells' interface areas add up to 2.5 % less than
+        // the true surface
+        0.05,
+    ));
+    let (p_hot, p_cool) = (m.recoil_pressure(hot, p0), m.recoil_pressure(cool, p0));
+    let down = (p_hot + p_cool) * half_width * depth;
+    let across = (p_hot - p_cool) * GROOVE_RADIUS * depth;
+    let (on_metal, on_vapor) = recoil_and_reaction(&sim, name)?;
+    out.checks.push(Check::relative(
+        name,
+        "unevenly hot groove: recoil on the metal across the groove (x), / −(p_r(3500 K) − p_r(3300 K)) R × depth",
+        "1",
+        1.0,
+        -on_metal[0] / across,
+        // ΔG telescopes along each row within a wall; only the cut cells at the axis mix
+        1e-2,
+    ));
+    let imbalance_down = (on_metal[2] + on_vapor[2]) / down;
+    out.checks.push(Check::bound(
+        name,
+        "unevenly hot groove: recoil on the metal + reaction on the vapour along z (Eq. 3), / Σ p_r × half footprint",
+        "1",
+        0.0,
+        imbalance_down,
+        imbalance_down.abs(),
+        0.02,
+    ));
+    let imbalance_across = (on_metal[0] + on_vapor[0]) / across;
+    out.checks.push(Check::bound(
+        name,
+        "unevenly hot groove: recoil on the metal + reaction on the vapour across the groove (Eq. 3), / (p_r(3500 K) − p_r(3300 K)) R × depth",
+        "1",
+        0.0,
+        imbalance_across,
+        imbalance_across.abs(),
+        // as along z: the V cells' areas and normals, exact only for planes
+        0.02,
+    ));
+    // the metal's cells keep their temperatures (k ≈ 0), so the references hold
+    let drift = (0..g.n[2])
+        .flat_map(|k| (0..g.n[0]).map(move |i| (i, k)))
+        .filter(|&(i, k)| sim.state.metal[g.idx(i, 0, k)] > 0.5)
+        .map(|(i, k)| {
+            let strip = if g.center(i, 0, k)[0] < 5e-5 { hot } else { cool };
+            (sim.state.temperature[g.idx(i, 0, k)] - strip).abs()
+        })
+        .fold(0.0, f64::max);
+    out.notes.push(format!(
+        "Unevenly hot groove: recoil on the metal x {:.6e} N, z {:.6e} N; reaction on the vapour x {:.6e} N, z {:.6e} N; \
+         references (p_hot − p_cool) R × depth {across:.6e} N, Σ p_r × half footprint {down:.6e} N; mass loss rate {rate:.4e} kg/s \
+         against {expected:.4e} kg/s; metal cells within {drift:.2e} K of their half's temperature",
+        on_metal[0], on_metal[2], on_vapor[0], on_vapor[2]
+    ));
+    Ok(())
+}
+
 /// The flat surface of [`evaporation_flat_case`]: the metal's mass loss rate against Eq. 19
 /// (j(T) per unit surface), metal + vapour mass, the Stefan flow above the surface
 /// U = j (1/ρ_v − 1/ρ₁) (the volume the vapour adds), the temperature staying uniform and
@@ -1920,6 +2033,7 @@ fn evaporation_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
     ));
     evaporation_groove(&mut out)?;
     evaporation_uneven(&mut out)?;
+    evaporation_uneven_groove(&mut out)?;
     Ok(out)
 }
 
