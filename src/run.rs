@@ -85,6 +85,10 @@ pub struct RunSummary {
     pub linear_iterations: u64,
     pub enthalpy_iterations: u64,
     pub step_retries: u64,
+    /// The steps, counted by what set their size: `max_dt`, the Courant limits of the metal's
+    /// cells and of the gas's (`max_courant`, `max_gas_courant`), the capillary limit, a
+    /// prescribed flow's Courant limit, the beam's travel, landing on outputs and corners.
+    pub step_limits: crate::simulation::StepLimitCounts,
     /// MG-PCG iterations of the flow's viscous (all components) and pressure solves, when
     /// the flow is solved.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -338,6 +342,7 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
             .map(|_| FlowIterations { viscous: sim.flow_times.viscous_iterations, pressure: sim.flow_times.pressure_iterations }),
         enthalpy_iterations: sim.totals.enthalpy_iterations,
         step_retries: sim.totals.retries,
+        step_limits: sim.totals.step_limits,
         outflow_volume_m3: sim.state.outflow_volume,
         evaporated_volume_m3: [sim.state.evaporated_volume, sim.state.vapor_formed_volume],
         clipped_volume_m3: sim.state.clipped_volume,

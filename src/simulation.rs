@@ -119,18 +119,75 @@ impl DemState {
     }
 }
 
+/// What set a step's size (the smallest of the limits of [`limited_step_size`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StepLimit {
+    /// `time.max_dt`.
+    MaxDt,
+    /// `time.max_courant` in the cells holding metal (the flow's).
+    MetalCourant,
+    /// `time.max_gas_courant` (or `max_courant`) in the cells of gas and vapour only.
+    GasCourant,
+    /// The capillary wave limit √((ρ₁ + ρ₀) Δx³ / (4πσ)).
+    Capillary,
+    /// `time.max_courant` of a prescribed velocity field.
+    PrescribedCourant,
+    /// `time.max_beam_travel` beam radii of laser travel.
+    BeamTravel,
+    /// Landing on the next output time, path corner or the end.
+    Schedule,
+}
+
+/// Steps counted by what set their size (`summary.json`'s `step_limits`): tells which
+/// setting to change to take fewer steps.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct StepLimitCounts {
+    pub max_dt: u64,
+    pub metal_courant: u64,
+    pub gas_courant: u64,
+    pub capillary: u64,
+    pub prescribed_courant: u64,
+    pub beam_travel: u64,
+    pub schedule: u64,
+}
+
+impl StepLimitCounts {
+    /// Counts one step set by `limit`.
+    pub fn add(&mut self, limit: StepLimit) {
+        let n = match limit {
+            StepLimit::MaxDt => &mut self.max_dt,
+            StepLimit::MetalCourant => &mut self.metal_courant,
+            StepLimit::GasCourant => &mut self.gas_courant,
+            StepLimit::Capillary => &mut self.capillary,
+            StepLimit::PrescribedCourant => &mut self.prescribed_courant,
+            StepLimit::BeamTravel => &mut self.beam_travel,
+            StepLimit::Schedule => &mut self.schedule,
+        };
+        *n += 1;
+    }
+}
+
 /// The step size at time `t` (s): at most max_dt, at most `max_beam_travel` R0 of beam
 /// travel, and landing exactly on the next output time, path corner and the end (a gap
 /// shorter than two steps is split in two equal steps rather than leaving a sliver).
 pub fn step_size(setup: &Setup, t: f64, next_output: f64, courant_dt: f64) -> f64 {
+    limited_step_size(setup, t, next_output, (courant_dt, StepLimit::PrescribedCourant)).0
+}
+
+/// [`step_size`] with a stability limit `courant` (s, and which limit it is), returning the
+/// step (s) and what set it.
+pub fn limited_step_size(setup: &Setup, t: f64, next_output: f64, courant: (f64, StepLimit)) -> (f64, StepLimit) {
     let case = &setup.case;
-    let mut dt = case.time.max_dt.min(courant_dt);
+    let (mut dt, mut limit) = (case.time.max_dt, StepLimit::MaxDt);
+    if courant.0 < dt {
+        (dt, limit) = courant;
+    }
     let mut targets = [next_output, case.time.end, f64::INFINITY];
     if let Some(l) = &setup.laser {
         if let Some(seg) = l.path.segment_at(t) {
             let v = seg.speed();
-            if v > 0.0 {
-                dt = dt.min(case.time.max_beam_travel * l.beam.radius / v);
+            if v > 0.0 && case.time.max_beam_travel * l.beam.radius / v < dt {
+                (dt, limit) = (case.time.max_beam_travel * l.beam.radius / v, StepLimit::BeamTravel);
             }
         }
         if let Some(b) = l.path.next_boundary_after(t) {
@@ -143,13 +200,18 @@ pub fn step_size(setup: &Setup, t: f64, next_output: f64, courant_dt: f64) -> f6
         if !(gap > 0.0) || !gap.is_finite() {
             continue;
         }
-        if gap <= base * (1.0 + 1e-9) {
-            dt = dt.min(gap);
+        let landing = if gap <= base * (1.0 + 1e-9) {
+            gap
         } else if gap < 2.0 * base {
-            dt = dt.min(0.5 * gap);
+            0.5 * gap
+        } else {
+            continue;
+        };
+        if landing < dt {
+            (dt, limit) = (landing, StepLimit::Schedule);
         }
     }
-    dt
+    (dt, limit)
 }
 
 /// Number of steps a run will take if no step is retried.
@@ -268,6 +330,8 @@ pub struct SolverTotals {
     pub linear_solves: u64,
     pub enthalpy_iterations: u64,
     pub retries: u64,
+    /// The steps taken, by what set their size.
+    pub step_limits: StepLimitCounts,
 }
 
 /// Summary of the last step.
@@ -522,17 +586,23 @@ impl Simulation {
     /// The next step size (see [`step_size`]), also within the Courant limit of a
     /// prescribed flow.
     pub fn next_dt(&self, next_output: f64) -> f64 {
-        let mut courant_dt = if self.courant_rate > 0.0 { self.setup.case.time.max_courant / self.courant_rate } else { f64::INFINITY };
+        self.next_limited_dt(next_output).0
+    }
+
+    /// [`Self::next_dt`] and what set it.
+    pub fn next_limited_dt(&self, next_output: f64) -> (f64, StepLimit) {
+        let mut courant = (
+            if self.courant_rate > 0.0 { self.setup.case.time.max_courant / self.courant_rate } else { f64::INFINITY },
+            StepLimit::PrescribedCourant,
+        );
         if let Some(f) = &self.flow {
             let t = &self.setup.case.time;
-            courant_dt = courant_dt.min(f.step_limit(
-                &self.state.velocity,
-                &self.state.metal,
-                t.max_courant,
-                t.max_gas_courant.unwrap_or(t.max_courant),
-            ));
+            let flow = f.step_limit(&self.state.velocity, &self.state.metal, t.max_courant, t.max_gas_courant.unwrap_or(t.max_courant));
+            if flow.0 < courant.0 {
+                courant = flow;
+            }
         }
-        step_size(&self.setup, self.state.time, next_output, courant_dt)
+        limited_step_size(&self.setup, self.state.time, next_output, courant)
     }
 
     /// Advances one step of `dt` (s), halving it and retrying while the energy solve does
@@ -650,7 +720,8 @@ impl Simulation {
         let mut last_output = self.state.time;
         on_output(self).map_err(DriveError::Output)?;
         while !self.finished() {
-            let dt = self.next_dt(next_output);
+            let (dt, limit) = self.next_limited_dt(next_output);
+            self.totals.step_limits.add(limit);
             if let Err(e) = self.advance_with_retries(dt) {
                 if self.setup.case.physics.thermal {
                     self.state.temperature.copy_from_slice(&self.t_before);
@@ -828,6 +899,22 @@ impl Simulation {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every step is counted once by what set its size; above an evaporating surface with a
+    /// long max_dt the Stefan flow's Courant number in the gas sets the steps.
+    #[test]
+    fn steps_are_counted_by_what_set_their_size() {
+        let text = crate::validate::cases::evaporation_flat_case().replace("end = 2e-6\nmax_dt = 4e-8", "end = 1e-6\nmax_dt = 1e-6");
+        let mut sim = Simulation::new(crate::case::load_str(&text, "limits").unwrap());
+        sim.drive(|_| Ok::<(), ()>(()), |_| {}).unwrap();
+        let c = sim.totals.step_limits;
+        let counted = c.max_dt + c.metal_courant + c.gas_courant + c.capillary + c.prescribed_courant + c.beam_travel + c.schedule;
+        assert_eq!(counted, sim.state.step, "{c:?}");
+        // U = j (1/ρ_v − 1/ρ₁) ≈ 42 m/s over 5 µm cells: 6e-8 s at Courant 0.5, below the
+        // capillary limit (1.6e-7 s) and max_dt
+        assert!(c.gas_courant as f64 > 0.8 * sim.state.step as f64, "{c:?}");
+        assert_eq!(c.max_dt + c.prescribed_courant + c.beam_travel, 0, "{c:?}");
+    }
 
     /// A flow step that fails its checks is undone completely and taken again with half
     /// the step: the result is that of taking the half step directly, with evaporation
@@ -1066,5 +1153,13 @@ mod tests {
         // a Courant limit below max_dt rules
         assert_eq!(step_size(&setup, 0.0, 50e-6, 1e-6), 1e-6);
         assert_eq!(estimate_steps(&setup), 450);
+        // and what set each of them
+        let gas = (1e-6, StepLimit::GasCourant);
+        assert_eq!(limited_step_size(&setup, 0.0, 50e-6, (inf, StepLimit::GasCourant)), (2e-6, StepLimit::MaxDt));
+        assert_eq!(limited_step_size(&setup, 0.0, 50e-6, gas), gas);
+        let (dt, limit) = limited_step_size(&setup, 49.5e-6, 50e-6, gas);
+        assert!((dt - 0.5e-6).abs() < 1e-18 && limit == StepLimit::Schedule);
+        let (dt, limit) = limited_step_size(&setup, 47e-6, 50e-6, (inf, StepLimit::Capillary));
+        assert!((dt - 1.5e-6).abs() < 1e-18 && limit == StepLimit::Schedule);
     }
 }

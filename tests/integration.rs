@@ -173,6 +173,11 @@ fn run_writes_every_output_and_refuses_to_overwrite() {
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["cells"], 48 * 24 * 20);
     assert!(summary["cell_steps_per_s"].as_f64().unwrap() > 0.0);
+    // every step counted once by what set its size; max_dt sets the demo's
+    let limits = summary["step_limits"].as_object().unwrap();
+    let counted: u64 = limits.values().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(Some(counted), summary["steps"].as_u64(), "{limits:?}");
+    assert!(limits["max_dt"].as_u64().unwrap() * 10 >= counted * 9, "{limits:?}");
     assert!(summary["max"]["melt_depth_m"].as_f64().unwrap() >= last[4] * (1.0 - 1e-8));
     assert!(out.join("plots/metrics.png").exists() && out.join("plots/section_xz_0003.png").exists());
     // a second run into the same folder is refused …

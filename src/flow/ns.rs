@@ -440,8 +440,15 @@ impl FlowSolver {
     }
 
     /// Largest stable step: advective (Courant `max_courant` in cells that hold metal,
-    /// `max_gas_courant` in the others) and capillary limits, s.
-    pub fn step_limit(&self, velocity: &[Vec<f64>; 3], metal: &[f64], max_courant: f64, max_gas_courant: f64) -> f64 {
+    /// `max_gas_courant` in the others) and capillary limits, s, and which of them it is.
+    pub fn step_limit(
+        &self,
+        velocity: &[Vec<f64>; 3],
+        metal: &[f64],
+        max_courant: f64,
+        max_gas_courant: f64,
+    ) -> (f64, crate::simulation::StepLimit) {
+        use crate::simulation::StepLimit;
         let h = self.grid.cell;
         let s = self.grid.stride();
         let (metal_rate, gas_rate) = self.grid.max_planes_pair(|k| {
@@ -462,14 +469,19 @@ impl FlowSolver {
             (m, gm)
         });
         let limit = |rate: f64, courant: f64| if rate > 0.0 { courant / rate } else { f64::INFINITY };
-        let adv = limit(metal_rate, max_courant).min(limit(gas_rate, max_gas_courant));
         let sigma = self.sigma_max();
         let cap = if sigma > 0.0 {
             ((self.props.density[0] + self.props.density[1]) * h.powi(3) / (4.0 * std::f64::consts::PI * sigma)).sqrt()
         } else {
             f64::INFINITY
         };
-        adv.min(cap)
+        [
+            (limit(metal_rate, max_courant), StepLimit::MetalCourant),
+            (limit(gas_rate, max_gas_courant), StepLimit::GasCourant),
+            (cap, StepLimit::Capillary),
+        ]
+        .into_iter()
+        .fold((f64::INFINITY, StepLimit::Capillary), |a, b| if b.0 < a.0 { b } else { a })
     }
 
     /// One step of `dt` (s): velocity (face layout, m/s) and pressure (Pa) updated in place.
