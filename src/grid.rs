@@ -201,6 +201,19 @@ impl Grid {
         out.par_chunks_mut(sz).enumerate().skip(g).take(nz).for_each(|(kk, plane)| f(kk - g, plane));
     }
 
+    /// [`Grid::par_planes_mut`] where `f` also returns a number for its plane: their sum,
+    /// added in plane order (bit-reproducible for any thread count).
+    pub fn par_planes_mut_sum<F>(&self, out: &mut [f64], f: F) -> f64
+    where
+        F: Fn(usize, &mut [f64]) -> f64 + Sync + Send,
+    {
+        let sz = self.stride[2];
+        let g = self.halo;
+        let nz = self.n[2];
+        let sums: Vec<f64> = out.par_chunks_mut(sz).enumerate().skip(g).take(nz).map(|(kk, plane)| f(kk - g, plane)).collect();
+        sums.iter().sum()
+    }
+
     /// [`Grid::par_planes_mut`] for a single-precision field.
     pub fn par_planes_mut32<F>(&self, out: &mut [f32], f: F)
     where

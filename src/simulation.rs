@@ -810,32 +810,31 @@ impl Simulation {
     }
 
     /// The first interior cell whose value fails `ok`, as an error naming it.
-    fn check_cells(&self, quantity: &'static str, field: &[f64], ok: impl Fn(f64) -> bool) -> Result<(), SimError> {
+    fn check_cells(&self, quantity: &'static str, field: &[f64], ok: impl Fn(f64) -> bool + Sync) -> Result<(), SimError> {
+        use rayon::prelude::*;
         let g = &self.setup.grid;
-        let t = field;
-        for k in 0..g.n[2] {
-            for j in 0..g.n[1] {
-                for (i, c) in g.row(j, k).enumerate() {
-                    let v = t[c];
-                    if !ok(v) {
-                        let p = g.center(i, j, k);
-                        return Err(SimError::NonPhysical {
-                            quantity,
-                            value: v,
-                            i,
-                            j,
-                            k,
-                            x: p[0],
-                            y: p[1],
-                            z: p[2],
-                            time: self.state.time,
-                            step: self.state.step,
-                        });
-                    }
-                }
+        // the first bad cell in memory order (planes scanned in parallel)
+        let bad = (0..g.n[2]).into_par_iter().find_map_first(|k| {
+            (0..g.n[1]).find_map(|j| g.row(j, k).enumerate().find(|&(_, c)| !ok(field[c])).map(|(i, c)| (i, j, k, field[c])))
+        });
+        match bad {
+            None => Ok(()),
+            Some((i, j, k, value)) => {
+                let p = g.center(i, j, k);
+                Err(SimError::NonPhysical {
+                    quantity,
+                    value,
+                    i,
+                    j,
+                    k,
+                    x: p[0],
+                    y: p[1],
+                    z: p[2],
+                    time: self.state.time,
+                    step: self.state.step,
+                })
             }
         }
-        Ok(())
     }
 
     /// The metrics of the current state.

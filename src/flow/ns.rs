@@ -387,7 +387,8 @@ impl FlowSolver {
             if n[a] == 1 || ga == 0.0 {
                 continue;
             }
-            for k in 0..n[2] {
+            g.par_planes_mut(&mut self.force[a], |k, plane| {
+                let p0 = g.plane_start(k);
                 for j in 0..n[1] {
                     for i in 0..n[0] {
                         let ijk = [i, j, k];
@@ -396,10 +397,10 @@ impl FlowSolver {
                         }
                         let c = g.idx(i, j, k);
                         let l = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
-                        self.force[a][c] += 0.5 * (drho[l] + drho[c]) * ga;
+                        plane[c - p0] += 0.5 * (drho[l] + drho[c]) * ga;
                     }
                 }
-            }
+            });
             if g.periodic[a] {
                 g.copy_periodic_faces(&mut self.force[a], a);
             }
@@ -574,49 +575,55 @@ impl FlowSolver {
         let sum = rm + rg;
         // G(α) = ∫₀^α 2ρ(a)/ρ_sum da with ρ(a) = ρ_g + a (ρ_m − ρ_g)
         let g_of = |a: f64| 2.0 / sum * (rg * a + 0.5 * (rm - rg) * a * a);
-        let s = self.grid.stride();
-        let h = self.grid.cell;
-        let n = self.grid.n;
+        let grid = &self.grid;
+        let s = grid.stride();
+        let h = grid.cell;
+        let n = grid.n;
+        let (curvature, sigma_cells, marangoni) = (&self.curvature, self.sigma.as_deref(), self.marangoni);
+        let recoil = self.recoil.as_deref().filter(|_| recoil_on);
         for a in 0..3 {
             if n[a] == 1 {
                 continue;
             }
-            for k in 0..n[2] {
+            grid.par_planes_mut(&mut self.force[a], |k, plane| {
+                let p0 = grid.plane_start(k);
                 for j in 0..n[1] {
                     for i in 0..n[0] {
                         let ijk = [i, j, k];
-                        if ijk[a] == 0 && !self.grid.periodic[a] {
+                        if ijk[a] == 0 && !grid.periodic[a] {
                             continue;
                         }
-                        let c = self.grid.idx(i, j, k);
+                        let c = grid.idx(i, j, k);
                         let l = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
-                        let (kl, kr) = (self.curvature[l], self.curvature[c]);
+                        let (kl, kr) = (curvature[l], curvature[c]);
                         let kappa = match (kl != 0.0, kr != 0.0) {
                             (true, true) => 0.5 * (kl + kr),
                             (true, false) => kl,
                             (false, true) => kr,
                             _ => 0.0,
                         };
+                        let mut f = 0.0;
                         if kappa != 0.0 {
                             // σ at the face: the mean of the two cells' σ(T) (Eq. 23), or the constant
-                            let sigma_f = self.sigma.as_ref().map_or(sigma, |s| 0.5 * (s[l] + s[c]));
-                            self.force[a][c] = sigma_f * kappa * (g_of(metal[c]) - g_of(metal[l])) / h;
+                            let sigma_f = sigma_cells.map_or(sigma, |s| 0.5 * (s[l] + s[c]));
+                            f = sigma_f * kappa * (g_of(metal[c]) - g_of(metal[l])) / h;
                         }
-                        if let (true, Some(sg)) = (self.marangoni, self.sigma.as_ref()) {
-                            self.force[a][c] += marangoni_face(metal, sg, c, l, a, s, h, (rm, rg));
+                        if let (true, Some(sg)) = (marangoni, sigma_cells) {
+                            f += marangoni_face(metal, sg, c, l, a, s, h, (rm, rg));
                         }
-                        if let (true, Some(pr)) = (recoil_on, self.recoil.as_ref()) {
+                        if let Some(pr) = recoil {
                             // Eq. 20, fourth term: p_r n |∇α₁| 2ρ/ρ_sum = p_r ∇G(α₁), pushing
                             // the surface into the metal (n points into it), with p_r at the face
                             // weighted by the cells' densities
                             let p_face = recoil_at_face(pr[l], pr[c], metal[l], metal[c], (rm, rg));
-                            self.force[a][c] += p_face * (g_of(metal[c]) - g_of(metal[l])) / h;
+                            f += p_face * (g_of(metal[c]) - g_of(metal[l])) / h;
                         }
+                        plane[c - p0] = f;
                     }
                 }
-            }
-            if self.grid.periodic[a] {
-                self.grid.copy_periodic_faces(&mut self.force[a], a);
+            });
+            if grid.periodic[a] {
+                grid.copy_periodic_faces(&mut self.force[a], a);
             }
         }
     }
@@ -1086,30 +1093,34 @@ impl FlowSolver {
         let h = g.cell;
         let area = h * h;
         // rhs −Σ_f u*·n A (the operator was assembled before the predictor)
-        let mut mean = 0.0;
-        for k in 0..n[2] {
-            for j in 0..n[1] {
-                for c in g.row(j, k) {
-                    let mut div: f64 = (0..3).map(|a| (velocity[a][c + s[a]] - velocity[a][c]) * area).sum();
-                    if let Some(e) = &self.evaporation {
-                        // ∇·u = Σ ṁ_i/ρ_i (Eq. 18)
-                        div -= e.divergence[c] * area * h;
+        let divergence = self.evaporation.as_ref().map(|e| &e.divergence[..]);
+        {
+            let vel = &*velocity;
+            g.par_planes_mut(&mut self.p_rhs, |k, plane| {
+                let p0 = g.plane_start(k);
+                for j in 0..n[1] {
+                    for c in g.row(j, k) {
+                        let mut div: f64 = (0..3).map(|a| (vel[a][c + s[a]] - vel[a][c]) * area).sum();
+                        if let Some(d) = divergence {
+                            // ∇·u = Σ ṁ_i/ρ_i (Eq. 18)
+                            div -= d[c] * area * h;
+                        }
+                        plane[c - p0] = -div;
                     }
-                    self.p_rhs[c] = -div;
-                    mean += -div;
                 }
-            }
+            });
         }
         if self.closed {
             // a closed domain: the rhs must sum to zero (it does up to rounding)
-            let m = mean / g.cells() as f64;
-            for k in 0..n[2] {
+            let m = g.sum(&self.p_rhs) / g.cells() as f64;
+            g.par_planes_mut(&mut self.p_rhs, |k, plane| {
+                let p0 = g.plane_start(k);
                 for j in 0..n[1] {
                     for c in g.row(j, k) {
-                        self.p_rhs[c] -= m;
+                        plane[c - p0] -= m;
                     }
                 }
-            }
+            });
         }
         self.p_op.finish(&g);
         self.p_mg.setup(&g, &self.p_op);
@@ -1131,7 +1142,9 @@ impl FlowSolver {
                 continue;
             }
             let coef = [&self.p_op.cx, &self.p_op.cy, &self.p_op.cz][a];
-            for k in 0..n[2] {
+            let phi = &phi;
+            g.par_planes_mut(&mut velocity[a], |k, plane| {
+                let p0 = g.plane_start(k);
                 for j in 0..n[1] {
                     for i in 0..n[0] {
                         let ijk = [i, j, k];
@@ -1142,10 +1155,10 @@ impl FlowSolver {
                         let l = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
                         // Δt/ρ_f exactly as the operator holds it (f32), so that the corrected
                         // divergence is the solver's residual and the face forces balance
-                        velocity[a][c] -= coef[c] as f64 / (h * h) * (phi[c] - phi[l]);
+                        plane[c - p0] -= coef[c] as f64 / (h * h) * (phi[c] - phi[l]);
                     }
                 }
-            }
+            });
             // open faces: p = 0 at the face, half a cell from the inner centre
             if !g.periodic[a] && (self.open[2 * a] || self.open[2 * a + 1]) {
                 for lo in g.low_layer(a) {

@@ -293,19 +293,20 @@ impl IsoAdvector {
         // Clip what is left, then give the clipped volume back to the interface cells in
         // proportion to α(1 − α) (which cannot push any cell out of [0, 1] for a correction
         // this small), so the total is conserved to rounding.
-        let mut clipped = 0.0;
-        for k in 0..n[2] {
+        let clipped = grid.par_planes_mut_sum(alpha, |k, plane| {
+            let (p0, mut clipped) = (grid.plane_start(k), 0.0);
             for j in 0..n[1] {
                 for c in grid.row(j, k) {
-                    let a = alpha[c];
+                    let a = plane[c - p0];
                     if !(0.0..=1.0).contains(&a) {
                         let b = a.clamp(0.0, 1.0);
                         clipped += (b - a) * vol;
-                        alpha[c] = b;
+                        plane[c - p0] = b;
                     }
                 }
             }
-        }
+            clipped
+        });
         if clipped != 0.0 {
             let weight = grid.sum_planes(|k| {
                 let mut w = 0.0;

@@ -398,15 +398,15 @@ pub fn restore_bounds(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>) -> 
         candidates = Some(touched);
     }
     let vol = grid.cell_volume();
-    let mut clipped = 0.0;
-    for k in 0..n[2] {
+    grid.par_planes_mut_sum(alpha, |k, plane| {
+        let (p0, mut clipped) = (grid.plane_start(k), 0.0);
         for j in 0..n[1] {
             for c in grid.row(j, k) {
-                let bounded = alpha[c].clamp(0.0, cap(c));
-                clipped += (bounded - alpha[c]) * vol;
-                alpha[c] = bounded;
+                let bounded = plane[c - p0].clamp(0.0, cap(c));
+                clipped += (bounded - plane[c - p0]) * vol;
+                plane[c - p0] = bounded;
             }
         }
-    }
-    clipped
+        clipped
+    })
 }
