@@ -692,6 +692,13 @@ impl FlowSolver {
             base[b] = f as isize;
             w[b] = x - f;
         }
+        // fast path: every corner used is an interior face of the a-lattice (normal faces
+        // 1..n−1 along a, cells 0..n−1 across), where face_value is the stored value itself
+        let interior = (0..3).all(|b| {
+            let (lo, hi) = if b == a { (1, n[b] as isize - 1) } else { (0, n[b] as isize - 1) };
+            base[b] >= lo && base[b] <= hi && (w[b] == 0.0 || base[b] < hi)
+        });
+        let va = &vel[a];
         let mut value = 0.0;
         for corner in 0..8usize {
             let mut at = base;
@@ -705,7 +712,8 @@ impl FlowSolver {
                 }
             }
             if weight != 0.0 {
-                value += weight * self.face_value(vel, a, at);
+                let u = if interior { va[g.idx_signed(at[0], at[1], at[2])] } else { self.face_value(vel, a, at) };
+                value += weight * u;
             }
         }
         value
@@ -928,21 +936,29 @@ impl FlowSolver {
         // tension after the viscous solve, so that they reach the projection undiffused and
         // the pressure can balance them exactly (balanced force)
         let coef = [&self.p_op.cx, &self.p_op.cy, &self.p_op.cz][a];
-        for kk in 0..cg.n[2] {
-            for jj in 0..cg.n[1] {
-                for ii in 0..cg.n[0] {
-                    let mut f = [ii, jj, kk];
-                    f[a] += off;
-                    let fc = g.idx(f[0], f[1], f[2]);
-                    let mut left = [f[0] as isize, f[1] as isize, f[2] as isize];
-                    left[a] -= 1;
-                    let l = self.cell_index(left);
-                    let rho_f = 0.5 * (self.rho[l] + self.rho[fc]);
-                    // Δt/ρ_f as the pressure operator holds it
-                    let dt_over_rho = coef[fc] as f64 / h;
-                    velocity[a][fc] = x[cg.idx(ii, jj, kk)] + dt_over_rho * (rho_f * self.params.gravity[a] + self.force[a][fc]);
+        {
+            let this = &*self;
+            let x = &x;
+            // the component's face plane kk is the grid's plane kk (+ the offset along z)
+            let shift = if a == 2 { off } else { 0 };
+            g.par_planes_mut(&mut velocity[a], |k, plane| {
+                let Some(kk) = k.checked_sub(shift).filter(|&kk| kk < cg.n[2]) else { return };
+                let p0 = g.plane_start(k);
+                for jj in 0..cg.n[1] {
+                    for ii in 0..cg.n[0] {
+                        let mut f = [ii, jj, kk];
+                        f[a] += off;
+                        let fc = g.idx(f[0], f[1], f[2]);
+                        let mut left = [f[0] as isize, f[1] as isize, f[2] as isize];
+                        left[a] -= 1;
+                        let l = this.cell_index(left);
+                        let rho_f = 0.5 * (this.rho[l] + this.rho[fc]);
+                        // Δt/ρ_f as the pressure operator holds it
+                        let dt_over_rho = coef[fc] as f64 / h;
+                        plane[fc - p0] = x[cg.idx(ii, jj, kk)] + dt_over_rho * (rho_f * this.params.gravity[a] + this.force[a][fc]);
+                    }
                 }
-            }
+            });
         }
         if g.periodic[a] {
             g.copy_periodic_faces(&mut velocity[a], a);
