@@ -116,8 +116,14 @@ impl Mules {
                         let boundary = (ijk[a] == 0 || ijk[a] == n[a]) && !grid.periodic[a];
                         let phi = flux[a][c];
                         let mut value = 0.0;
-                        if !boundary && phi != 0.0 && n[a] > 1 {
-                            let (l, r) = (c - s[a], c);
+                        // (between two cells both empty or both full the flux is upwind:
+                        // no antidiffusive part, no compression)
+                        let (l, r) = (c.wrapping_sub(s[a]), c);
+                        let uniform = !boundary && n[a] > 1 && {
+                            let (al, ar) = (alpha_ro[l], alpha_ro[r]);
+                            al == ar && (al == 0.0 || al == 1.0)
+                        };
+                        if !boundary && !uniform && phi != 0.0 && n[a] > 1 {
                             let (al, ar) = (alpha_ro[l], alpha_ro[r]);
                             let up = if phi > 0.0 { al } else { ar };
                             // van Leer interpolation from the upwind side
