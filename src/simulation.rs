@@ -139,7 +139,8 @@ pub enum StepLimit {
 }
 
 /// Steps counted by what set their size (`summary.json`'s `step_limits`): tells which
-/// setting to change to take fewer steps.
+/// setting to change to take fewer steps. A step retried at a smaller size counts once, by
+/// what set its planned size (`step_retries` counts the retries).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct StepLimitCounts {
     pub max_dt: u64,
