@@ -719,6 +719,19 @@ impl FlowSolver {
         value
     }
 
+    /// The face of component `a` at index `ijk` of its face grid (first unknown face `off`
+    /// along `a`): its grid index `f`, field index, the cell on its low side as signed
+    /// indices and that cell's field index (through the boundary mapping of `cell_index`).
+    #[inline]
+    fn component_face(&self, a: usize, off: usize, ijk: [usize; 3]) -> ([usize; 3], usize, [isize; 3], usize) {
+        let mut f = ijk;
+        f[a] += off;
+        let fc = self.grid.idx(f[0], f[1], f[2]);
+        let mut left = [f[0] as isize, f[1] as isize, f[2] as isize];
+        left[a] -= 1;
+        (f, fc, left, self.cell_index(left))
+    }
+
     /// Momentum predictor of component `a`: implicit viscosity, explicit advection,
     /// gravity and surface tension.
     fn predict(&mut self, comm: &dyn Communicator, a: usize, velocity: &mut [Vec<f64>; 3], dt: f64) -> SolveStats {
@@ -754,12 +767,7 @@ impl FlowSolver {
             let (pd, px, py, pz, pr, pxx) = ptr;
             for jj in 0..cg.n[1] {
                 for ii in 0..cg.n[0] {
-                    let mut f = [ii, jj, kk];
-                    f[a] += off;
-                    let fc = g.idx(f[0], f[1], f[2]);
-                    let mut left = [f[0] as isize, f[1] as isize, f[2] as isize];
-                    left[a] -= 1;
-                    let l = this.cell_index(left);
+                    let (f, fc, left, l) = this.component_face(a, off, [ii, jj, kk]);
                     let r = fc;
                     let rho_f = 0.5 * (this.rho[l] + this.rho[r]);
                     let c = cg.idx(ii, jj, kk);
@@ -946,12 +954,7 @@ impl FlowSolver {
                 let p0 = g.plane_start(k);
                 for jj in 0..cg.n[1] {
                     for ii in 0..cg.n[0] {
-                        let mut f = [ii, jj, kk];
-                        f[a] += off;
-                        let fc = g.idx(f[0], f[1], f[2]);
-                        let mut left = [f[0] as isize, f[1] as isize, f[2] as isize];
-                        left[a] -= 1;
-                        let l = this.cell_index(left);
+                        let (_, fc, _, l) = this.component_face(a, off, [ii, jj, kk]);
                         let rho_f = 0.5 * (this.rho[l] + this.rho[fc]);
                         // Δt/ρ_f as the pressure operator holds it
                         let dt_over_rho = coef[fc] as f64 / h;
