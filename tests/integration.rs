@@ -391,6 +391,15 @@ fn verification_evaporation_flat() {
     assert_case_passes("evaporation-flat");
 }
 
+/// A surface receding 1 cell while it evaporates at 4500 K (40 µs): Eq. 19's rate in every
+/// output interval within 1 % (measured 8e-5), the bulk metal at rest, and the column's
+/// momentum balance — with its reaction on the vapour (Eq. 3) the recoil leaves no net load
+/// on the metal (7e-8 of p_r), without it the metal carries p_r + j²(1/ρ_v − 1/ρ₁) (4e-5).
+#[test]
+fn verification_evaporation_receding() {
+    assert_case_passes("evaporation-receding");
+}
+
 /// Recoil only: the depression under a hot strip of liquid Ti-6Al-4V sinks as the
 /// pressure-impulse solution p t²/(π ρ a) predicts, within 12 % at 5 µm cells (measured
 /// 5.8 % and 11.3 % at 2 and 3 µs; 0.6 % and 5.4 % at 2.5 µm cells).

@@ -95,6 +95,11 @@ pub const CASES: &[CaseDef] = &[
         run: evaporative_cooling,
     },
     CaseDef {
+        name: "evaporation-receding",
+        about: "a flat Ti-6Al-4V surface at 4500 K evaporating 1–1.4 cells away (Eqs. 2–6, 19): rate while the surface crosses cells, momentum jump j²(1/ρ_v − 1/ρ₁)",
+        run: evaporation_receding,
+    },
+    CaseDef {
         name: "evaporation-flat",
         about: "evaporation of a flat Ti-6Al-4V surface at 3300 K (Eqs. 2–6, 19): mass loss rate, metal + vapour mass, Stefan flow",
         run: evaporation_flat,
@@ -2034,6 +2039,211 @@ fn evaporation_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
     evaporation_groove(&mut out)?;
     evaporation_uneven(&mut out)?;
     evaporation_uneven_groove(&mut out)?;
+    Ok(out)
+}
+
+/// Temperature of [`evaporation_receding_case`], K: hot enough (p_r = 6.3 p0) for the
+/// surface to recede a cell (5 µm) in some 60 µs.
+const RECEDING_TEMPERATURE: f64 = 4500.0;
+
+/// A one-dimensional evaporating column: 20 × 100 µm of Ti-6Al-4V and argon (5 µm cells,
+/// periodic in x), the metal below 52.5 µm (its surface halfway up a cell), an open top,
+/// everything at 4500 K, no gravity, no losses, no viscous dissipation, evaporation with the
+/// Knudsen-layer equivalent, for `end` s (the surface recedes at j/ρ₁ ≈ 8.8 cm/s). `physics`
+/// is added to the `[physics]` table (to switch the recoil or the Knudsen layer off).
+pub fn evaporation_receding_case(end: f64, physics: &str) -> String {
+    format!(
+        r#"title = "a receding evaporating surface"
+[domain]
+size = [2e-5, 5e-6, 1e-4]
+cell = 5e-6
+substrate_top = 5.25e-5
+[boundaries]
+x_min = "periodic"
+x_max = "periodic"
+z_max = "outflow"
+ambient_temperature = {RECEDING_TEMPERATURE:.1}
+[time]
+end = {end:e}
+max_dt = 4e-8
+max_gas_courant = 1.0
+output_every = 5e-6
+[physics]
+flow = true
+convection = false
+radiation = false
+evaporation = true
+viscous_dissipation = false
+gravity = [0.0, 0.0, 0.0]
+{physics}
+[output]
+fields = false
+plots = false
+"#
+    )
+}
+
+/// One output of [`evaporation_receding`]: time (s), evaporated metal volume (m³), the
+/// surface height (metal volume over the footprint, m), the mean pressure of the bottom
+/// row of cells (Pa) and the largest speed at a face between two cells of bulk metal (both
+/// α₁ > 0.999), m/s.
+struct RecedingRow {
+    time: f64,
+    evaporated: f64,
+    surface: f64,
+    bottom_pressure: f64,
+    bulk_speed: f64,
+}
+
+fn receding_row(s: &Simulation) -> RecedingRow {
+    let g = &s.setup.grid;
+    let footprint = g.n[0] as f64 * g.n[1] as f64 * g.cell * g.cell;
+    let metal: f64 = (0..g.n[2]).flat_map(|k| (0..g.n[0]).map(move |i| (i, k))).map(|(i, k)| s.state.metal[g.idx(i, 0, k)]).sum();
+    let bottom = (0..g.n[0]).map(|i| s.state.pressure[g.idx(i, 0, 0)]).sum::<f64>() / g.n[0] as f64;
+    let mut bulk_speed: f64 = 0.0;
+    for k in 1..g.n[2] {
+        for i in 0..g.n[0] {
+            let (c, below) = (g.idx(i, 0, k), g.idx(i, 0, k - 1));
+            if s.state.metal[c] > 0.999 && s.state.metal[below] > 0.999 {
+                bulk_speed = bulk_speed.max(s.state.velocity[2][c].abs());
+            }
+        }
+    }
+    RecedingRow {
+        time: s.state.time,
+        evaporated: s.state.evaporated_volume,
+        surface: metal * g.cell_volume() / footprint,
+        bottom_pressure: bottom,
+        bulk_speed,
+    }
+}
+
+/// Runs [`evaporation_receding_case`] and returns the simulation and a row per output.
+fn run_receding(name: &str, end: f64, physics: &str) -> Result<(Simulation, Vec<RecedingRow>), String> {
+    let setup = load_str(&evaporation_receding_case(end, physics), name).map_err(|e| format!("{name}: {e}"))?;
+    let mut sim = Simulation::new(setup);
+    let (rows, _) = drive_recording(name, &mut sim, receding_row)?;
+    Ok((sim, rows))
+}
+
+/// A surface that recedes while it evaporates, 1 to 1.4 cells in all, crossing a cell face
+/// (so the cells of Regions V, IV and III change under it). Checked: the mass loss rate of
+/// every output interval against Eq. 19; the metal below the surface at rest; and the
+/// momentum balance of the column. In one dimension the incompressible flow is fixed by
+/// continuity (the metal at rest, the vapour leaving at U = j (1/ρ_v − 1/ρ₁)), so the
+/// pressure carries every force: the column's momentum balance gives the metal's pressure
+/// over the open top's, p₁ = j U (the jump condition of an interface with mass transfer)
+/// plus whatever net force acts between. The recoil on the metal and its reaction on the
+/// generated vapour (Eq. 3) are equal and opposite, so with the Knudsen-layer equivalent the
+/// metal carries j U only — the recoil does not load it (the pair's pressure is a layer of
+/// −p_r between the surface and the generated vapour) — while the recoil without its
+/// reaction (`knudsen_layer = false`) adds p_r: p₁ = p_r + j U.
+fn evaporation_receding(size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    let name = "evaporation-receding";
+    let end = match size {
+        Size::Ci => 4e-5,
+        Size::Full => 8e-5,
+    };
+    let (sim, rows) = run_receding(name, end, "")?;
+    let g = sim.setup.grid.clone();
+    let footprint = g.n[0] as f64 * g.n[1] as f64 * g.cell * g.cell;
+    let ev = sim.evaporation.as_ref().ok_or(format!("{name}: evaporation is off"))?;
+    let (rho_metal, rho_vapor) = (ev.params.metal_density, ev.params.vapor_density);
+    let p0 = sim.setup.case.boundaries.ambient_pressure;
+    let t = RECEDING_TEMPERATURE;
+    let flux = eq19_written_out(&sim.setup.metal, p0, t);
+    let speed = flux * (1.0 / rho_vapor - 1.0 / rho_metal);
+    let thrust = flux * speed;
+    let p_r = sim.setup.metal.recoil_pressure(t, p0);
+    let (first, last) = (rows.first().ok_or(format!("{name}: no outputs"))?, rows.last().ok_or(format!("{name}: no outputs"))?);
+    let face = (first.surface / g.cell).floor() * g.cell;
+    if last.surface >= face {
+        return Err(format!(
+            "{name}: the surface went from {:.3} to {:.3} µm and did not cross the face at {:.1} µm",
+            first.surface * 1e6,
+            last.surface * 1e6,
+            face * 1e6
+        ));
+    }
+    // the rate of every output interval but the first (the transfer starts a step after the
+    // rates) and the pressure of every output but the initial one, the worst of each
+    let rates: Vec<f64> =
+        rows.windows(2).skip(1).map(|w| (w[1].evaporated - w[0].evaporated) * rho_metal / (w[1].time - w[0].time)).collect();
+    let worst = |values: &mut dyn Iterator<Item = f64>, reference: f64| {
+        values.fold(reference, |w, v| if (v / reference - 1.0).abs() > (w / reference - 1.0).abs() { v } else { w })
+    };
+    let worst_rate = worst(&mut rates.iter().copied(), flux * footprint);
+    let worst_pressure = worst(&mut rows[1..].iter().map(|r| r.bottom_pressure), thrust);
+    let bulk_speed = rows.iter().map(|r| r.bulk_speed).fold(0.0, f64::max);
+    out.checks.push(Check::relative(
+        name,
+        "mass loss rate of each output interval while the surface recedes (worst against Eq. 19)",
+        "kg/s",
+        flux * footprint,
+        worst_rate,
+        0.01,
+    ));
+    let recession = flux / rho_metal;
+    out.checks.push(Check::bound(
+        name,
+        "metal below the surface at rest (largest bulk face speed / recession speed j/ρ₁)",
+        "1",
+        0.0,
+        bulk_speed / recession,
+        bulk_speed / recession,
+        0.01,
+    ));
+    let metrics = sim.metrics();
+    out.checks.push(Check::bound(
+        name,
+        "metal + vapour mass (vapour mass error)",
+        "1",
+        0.0,
+        metrics.mass_error_vapor,
+        metrics.mass_error_vapor.abs(),
+        1e-3,
+    ));
+    out.checks.push(Check::bound(name, "energy balance", "1", 0.0, metrics.energy_error, metrics.energy_error.abs(), 1e-8));
+    let spread = sim.state.temperature.iter().map(|&tc| (tc - t).abs()).fold(0.0, f64::max);
+    let steps = sim.state.step;
+    out.checks.push(Check::bound(name, "temperature stays uniform (largest |T − 4500 K|)", "K", 0.0, spread, spread, 1e-3));
+    // the same column for two outputs with the recoil off, and with the recoil but without
+    // its reaction and the inner boundary: the recoil's net load on the metal
+    let short = 1e-5;
+    let (_, no_recoil) = run_receding(name, short, "recoil = false")?;
+    let (_, no_reaction) = run_receding(name, short, "knudsen_layer = false")?;
+    let (_, with_reaction) = run_receding(name, short, "")?;
+    let at = |r: &[RecedingRow]| r.last().map_or(f64::NAN, |x| x.bottom_pressure);
+    let load = (at(&with_reaction) - at(&no_recoil)) / p_r;
+    out.checks.push(Check::bound(
+        name,
+        "recoil's net load on the metal with its reaction on the vapour (Eq. 3), / p_r",
+        "1",
+        0.0,
+        load,
+        load.abs(),
+        1e-3,
+    ));
+    out.checks.push(Check::relative(
+        name,
+        "metal pressure with the recoil but no reaction (knudsen_layer = false), against p_r + j²(1/ρ_v − 1/ρ₁)",
+        "Pa",
+        p_r + thrust,
+        at(&no_reaction),
+        1e-3,
+    ));
+    out.notes.push(format!(
+        "j = {flux:.4e} kg/(m² s), U = {speed:.4} m/s, j U = {thrust:.5e} Pa, p_r = {p_r:.5e} Pa; surface {:.3} → {:.3} µm in {} steps; \
+         rates / Eq. 19: {}; metal pressure at the outputs (Knudsen layer on): {} Pa, the worst {:.3} of j U (the inner \
+         boundary's drag, Eq. 5, on the gas that fills the receding metal's volume; it varies with the surface's place in its cell)",
+        first.surface * 1e6,
+        last.surface * 1e6,
+        steps,
+        rates.iter().map(|r| format!("{:.5}", r / (flux * footprint))).collect::<Vec<_>>().join(" "),
+        rows[1..].iter().map(|r| format!("{:.0}", r.bottom_pressure)).collect::<Vec<_>>().join(" "),
+        worst_pressure / thrust
+    ));
     Ok(out)
 }
 
