@@ -257,8 +257,9 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
     let mut progress = Progress::new(opts.progress, sim.end_time());
 
     let log = opts.progress && !progress.is_bar();
+    let mut logged_limits = sim.totals.step_limits;
     let result = sim.drive(
-        |sim| emit(sim, &out, fields, width, &mut pvd, &mut ppvd, &mut csv, &mut rows, &mut sections, log),
+        |sim| emit(sim, &out, fields, width, &mut pvd, &mut ppvd, &mut csv, &mut rows, &mut sections, &mut logged_limits, log),
         |sim| progress.update(sim),
     );
     match result {
@@ -490,6 +491,7 @@ fn emit(
     csv: &mut MetricsCsv,
     rows: &mut Vec<Metrics>,
     sections: &mut Vec<Sections>,
+    logged_limits: &mut crate::simulation::StepLimitCounts,
     log: bool,
 ) -> Result<(), RunError> {
     let clock = Instant::now();
@@ -540,8 +542,14 @@ fn emit(
             m.time_s, m.step, m.dt_s, m.max_velocity_m_s, m.mass_error_metal
         );
     } else if log {
+        // what set most of the steps since the last output (the step just taken usually
+        // lands on this output time, so its own limit says little)
+        let limits = sim.totals.step_limits;
+        let set_by =
+            limits.dominant_since(logged_limits).map_or(String::new(), |(name, share)| format!("  steps by {name} {:.0} %", 100.0 * share));
+        *logged_limits = limits;
         eprintln!(
-            "t = {:9.3} µs  step {:6}  dt {:.2e} s  Tmax {:7.1} K  melt depth {:6.1} µm  width {:6.1} µm  energy error {:+.1e}",
+            "t = {:9.3} µs  step {:6}  dt {:.2e} s  Tmax {:7.1} K  melt depth {:6.1} µm  width {:6.1} µm  energy error {:+.1e}{set_by}",
             m.time_s * 1e6,
             m.step,
             m.dt_s,

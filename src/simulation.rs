@@ -166,6 +166,23 @@ impl StepLimitCounts {
         };
         *n += 1;
     }
+
+    /// The limit that set most of the steps taken since `earlier` (counts of the same run,
+    /// named as in `summary.json`) and its share of them; `None` if no step was taken.
+    pub fn dominant_since(&self, earlier: &StepLimitCounts) -> Option<(&'static str, f64)> {
+        let since = [
+            ("max_dt", self.max_dt.saturating_sub(earlier.max_dt)),
+            ("metal_courant", self.metal_courant.saturating_sub(earlier.metal_courant)),
+            ("gas_courant", self.gas_courant.saturating_sub(earlier.gas_courant)),
+            ("capillary", self.capillary.saturating_sub(earlier.capillary)),
+            ("prescribed_courant", self.prescribed_courant.saturating_sub(earlier.prescribed_courant)),
+            ("beam_travel", self.beam_travel.saturating_sub(earlier.beam_travel)),
+            ("schedule", self.schedule.saturating_sub(earlier.schedule)),
+        ];
+        let total: u64 = since.iter().map(|s| s.1).sum();
+        let (name, most) = since.iter().fold(since[0], |best, &s| if s.1 > best.1 { s } else { best });
+        (total > 0).then(|| (name, most as f64 / total as f64))
+    }
 }
 
 /// The step size at time `t` (s): at most max_dt, at most `max_beam_travel` R0 of beam
@@ -902,6 +919,22 @@ mod tests {
 
     /// Every step is counted once by what set its size; above an evaporating surface with a
     /// long max_dt the Stefan flow's Courant number in the gas sets the steps.
+    #[test]
+    fn the_log_names_the_limit_that_set_most_steps_since_the_last_output() {
+        let mut c = StepLimitCounts::default();
+        assert_eq!(c.dominant_since(&StepLimitCounts::default()), None);
+        for _ in 0..5 {
+            c.add(StepLimit::MaxDt);
+        }
+        let earlier = c;
+        for limit in [StepLimit::GasCourant, StepLimit::GasCourant, StepLimit::GasCourant, StepLimit::MetalCourant] {
+            c.add(limit);
+        }
+        // the five max_dt steps came before `earlier`: three of the four since are the gas's
+        assert_eq!(c.dominant_since(&earlier), Some(("gas_courant", 0.75)));
+        assert_eq!(c.dominant_since(&StepLimitCounts::default()), Some(("max_dt", 5.0 / 9.0)));
+    }
+
     #[test]
     fn steps_are_counted_by_what_set_their_size() {
         let text = crate::validate::cases::evaporation_flat_case().replace("end = 2e-6\nmax_dt = 4e-8", "end = 1e-6\nmax_dt = 1e-6");

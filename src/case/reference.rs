@@ -34,7 +34,7 @@ pub const KEYS: &[KeyDoc] = &[
     k("boundaries.ambient_pressure", "Pa", "101000", "> 0", "Ambient pressure p0 of the recoil pressure (Eq. 20), the evaporation rate (Eq. 19) and the evaporative cooling (Eq. 24)."),
     k("boundaries.temperature.x_min", "K", "none (adiabatic)", "> 1, < 12000; not on periodic faces", "Holds the face at a fixed temperature (likewise x_max, y_min, y_max, z_min, z_max)."),
     k("time.end", "s", "required", "> 0", "Simulated time at which the run stops."),
-    k("time.max_dt", "s", "1e-6", "> 0, <= end", "Largest time step; the step is also cut so the beam moves at most max_beam_travel R0 and so outputs and path corners are hit exactly. summary.json's step_limits counts the steps by what set their size (max_dt, the metal's or the gas's Courant limit, the capillary limit, the beam's travel, landing on outputs and corners)."),
+    k("time.max_dt", "s", "1e-6", "> 0, <= end", "Largest time step; the step is also cut so the beam moves at most max_beam_travel R0 and so outputs and path corners are hit exactly. summary.json's step_limits counts the steps by what set their size (max_dt, the metal's or the gas's Courant limit, the capillary limit, the beam's travel, landing on outputs and corners); the run log names the limit that set most of the steps since the previous output."),
     k("time.output_every", "s", "end / 20", "> 0", "Interval of field files and metrics rows."),
     k("time.max_beam_travel", "1 (fraction of R0)", "0.25", "(0, 1]", "Largest beam displacement per step, as a fraction of the 1/e² radius R0."),
     k("time.max_courant", "1", "0.5", "(0, 10]", "Largest cell Courant number Σ|φ_out|Δt/V of a step when the phases move (in the cells that hold metal when time.max_gas_courant is given)."),
