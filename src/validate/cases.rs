@@ -96,7 +96,7 @@ pub const CASES: &[CaseDef] = &[
     },
     CaseDef {
         name: "evaporation-receding",
-        about: "a flat Ti-6Al-4V surface at 4500 K evaporating 1–1.4 cells away (Eqs. 2–6, 19): rate while the surface crosses cells, momentum jump j²(1/ρ_v − 1/ρ₁)",
+        about: "a flat Ti-6Al-4V surface at 4500 K receding 1–1.4 cells as it evaporates (Eqs. 2–6, 19): rate while it crosses cells, the metal's load with and without Eq. 3's reaction",
         run: evaporation_receding,
     },
     CaseDef {
