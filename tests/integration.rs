@@ -391,8 +391,8 @@ fn verification_evaporation_flat() {
     assert_case_passes("evaporation-flat");
 }
 
-/// A surface receding 1 cell while it evaporates at 4500 K (40 µs): Eq. 19's rate in every
-/// output interval within 1 % (measured 8e-5), the bulk metal at rest, and the column's
+/// A surface receding 0.7 of a cell while it evaporates at 4500 K (40 µs, 52.5 → 49.0 µm, across
+/// a cell face): Eq. 19's rate in every output interval within 1 % (measured 5.2e-5), the bulk metal at rest, and the column's
 /// momentum balance — with its reaction on the vapour (Eq. 3) the recoil leaves no net load
 /// on the metal (7e-8 of p_r), without it the metal carries p_r + j²(1/ρ_v − 1/ρ₁) (4e-5).
 #[test]

@@ -96,7 +96,7 @@ pub const CASES: &[CaseDef] = &[
     },
     CaseDef {
         name: "evaporation-receding",
-        about: "a flat Ti-6Al-4V surface at 4500 K receding 1–1.4 cells as it evaporates (Eqs. 2–6, 19): rate while it crosses cells, the metal's load with and without Eq. 3's reaction",
+        about: "a flat Ti-6Al-4V surface at 4500 K receding 0.7 (--quick) to 1.4 cells as it evaporates (Eqs. 2–6, 19): rate while it crosses cells, the metal's load with and without Eq. 3's reaction",
         run: evaporation_receding,
     },
     CaseDef {
@@ -2042,7 +2042,7 @@ fn evaporation_flat(_size: Size, _plots: Option<&Path>) -> Result<Outcome, Strin
     Ok(out)
 }
 
-/// Temperature of [`evaporation_receding_case`], K: hot enough (p_r = 6.3 p0) for the
+/// Temperature of [`evaporation_receding_case`], K: hot enough (p_r = 6.2 p0) for the
 /// surface to recede a cell (5 µm) in some 60 µs.
 const RECEDING_TEMPERATURE: f64 = 4500.0;
 
@@ -2126,7 +2126,7 @@ fn run_receding(name: &str, end: f64, physics: &str) -> Result<(Simulation, Vec<
     Ok((sim, rows))
 }
 
-/// A surface that recedes while it evaporates, 1 to 1.4 cells in all, crossing a cell face
+/// A surface that recedes while it evaporates, 0.7 (CI) to 1.4 cells in all, crossing a cell face
 /// (so the cells of Regions V, IV and III change under it). Checked: the mass loss rate of
 /// every output interval against Eq. 19; the metal below the surface at rest; and the
 /// momentum balance of the column. In one dimension the incompressible flow is fixed by
