@@ -72,6 +72,9 @@ pub struct EvaporationParams {
     /// Whether the inner boundary (Eqs. 5, 6) and the recoil reaction (Eq. 3) act: the
     /// Knudsen-layer equivalent; without it only the mass transfer (Eqs. 2, 4, 19) acts.
     pub knudsen_layer: bool,
+    /// Whether the recoil's reaction acts on the generated vapour (Eq. 3) when the
+    /// Knudsen-layer equivalent is on.
+    pub recoil_reaction: bool,
     /// K_IB of Eq. 5 (the metal's K_c, as in the paper), kg/(m³ s).
     pub inner_boundary_permeability: f64,
     /// Largest step, s: a cell never loses more than half its metal in one.
@@ -354,7 +357,7 @@ impl Evaporation {
             self.vapor_gain[k] += rate / vol;
             // the vapour formed at T_i: its volume rate times its enthalpy per volume
             self.vapor_energy[k] += rate / p.vapor_density * vapor_table.energy(t) / vol;
-            if p.knudsen_layer && p.recoil {
+            if p.knudsen_layer && p.recoil && p.recoil_reaction {
                 let force = material.recoil_pressure(t, p.ambient_pressure) * area / vol;
                 for a in 0..3 {
                     self.vapor_force[a][k] -= force * normal[a];
@@ -558,6 +561,7 @@ mod tests {
             vapor_density: 1.0,
             recoil: true,
             knudsen_layer: true,
+            recoil_reaction: true,
             inner_boundary_permeability: 5.56e6,
             max_dt: 1e-9,
         };

@@ -498,6 +498,7 @@ impl Simulation {
                 vapor_density: densities[2],
                 recoil: c.physics.recoil,
                 knudsen_layer: c.physics.knudsen_layer,
+                recoil_reaction: c.physics.recoil_reaction,
                 inner_boundary_permeability: setup.metal.permeability_coefficient,
                 max_dt: c.time.max_dt,
             };

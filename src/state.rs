@@ -51,16 +51,34 @@ impl EnergyBudget {
     /// (absorbed + dissipated − stored − lost) / scale, with `stored` the enthalpy gained since
     /// t = 0 (J) and the scale the largest of the absorbed laser energy, |stored| and |lost|
     /// (the absorbed energy in a laser run; without a laser the energy that moved, so that a
-    /// round-off absorbed energy cannot blow the ratio up).
+    /// round-off absorbed energy cannot blow the ratio up), and at least 1e-9 of the initial
+    /// enthalpy (where nothing moves, the round-off of summing the enthalpy is not an error
+    /// of order one).
     pub fn error(&self, enthalpy_now: f64) -> f64 {
         let stored = enthalpy_now - self.initial;
         let residual = self.absorbed + self.dissipation - stored - self.lost();
-        let scale = self.absorbed.abs().max(stored.abs()).max(self.lost().abs());
+        let scale = self.absorbed.abs().max(stored.abs()).max(self.lost().abs()).max(1e-9 * self.initial.abs());
         if scale > 0.0 {
             residual / scale
         } else {
             0.0
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::EnergyBudget;
+
+    #[test]
+    fn a_budget_where_nothing_moves_reports_round_off_not_an_error_of_order_one() {
+        // a static case at 4500 K: the stored enthalpy changes by summation round-off only
+        let b = EnergyBudget { initial: 1.2347508494698855e-4, ..Default::default() };
+        let now = b.initial * (1.0 + 4.0 * f64::EPSILON);
+        assert!(b.error(now).abs() < 1e-6, "{}", b.error(now));
+        // a real imbalance is still reported against the energy that moved
+        let c = EnergyBudget { initial: 1.0, absorbed: 1e-3, ..Default::default() };
+        assert!((c.error(1.0 + 0.9e-3) - 0.1).abs() < 1e-9, "{}", c.error(1.0 + 0.9e-3));
     }
 }
 

@@ -400,6 +400,12 @@ fn verification_evaporation_receding() {
     assert_case_passes("evaporation-receding");
 }
 
+/// A curved evaporating surface (issue 6): a quarter cylinder at 4500 K, R/h = 10, 10 µs.
+#[test]
+fn verification_evaporation_cylinder() {
+    assert_case_passes("evaporation-cylinder");
+}
+
 /// Recoil only: the depression under a hot strip of liquid Ti-6Al-4V sinks as the
 /// pressure-impulse solution p t²/(π ρ a) predicts, within 12 % at 5 µm cells (measured
 /// 5.8 % and 11.3 % at 2 and 3 µs; 0.6 % and 5.4 % at 2.5 µm cells).

@@ -531,6 +531,11 @@ pub struct Physics {
     /// 6); false leaves only the mass transfer (Eqs. 2, 4, 19).
     #[serde(default = "yes")]
     pub knudsen_layer: bool,
+    /// With evaporation and the Knudsen-layer equivalent: the recoil's reaction on the
+    /// generated vapour (Eq. 3). false keeps the inner boundary (Eqs. 5, 6) and the mass
+    /// transfer, and lets the recoil load the metal in full (docs/model.md, readings).
+    #[serde(default = "yes")]
+    pub recoil_reaction: bool,
     /// Gravity, m/s² (used by the flow solver).
     #[serde(default = "default_gravity")]
     pub gravity: [f64; 3],
@@ -555,6 +560,7 @@ impl Default for Physics {
             evaporative_cooling: false,
             viscous_dissipation: true,
             knudsen_layer: true,
+            recoil_reaction: true,
             gravity: default_gravity(),
         }
     }

@@ -209,6 +209,12 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
                     .to_string(),
             );
         }
+        if !ph.recoil_reaction && !ph.knudsen_layer {
+            warnings.push(
+                "physics.recoil_reaction = false has no effect with physics.knudsen_layer = false (which drops the reaction as well)"
+                    .to_string(),
+            );
+        }
         if ph.flow && !case.boundaries.kinds().contains(&Some(FaceKind::Outflow)) {
             cx.fail(
                 &["physics", "evaporation"],

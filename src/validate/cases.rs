@@ -100,6 +100,11 @@ pub const CASES: &[CaseDef] = &[
         run: evaporation_receding,
     },
     CaseDef {
+        name: "evaporation-cylinder",
+        about: "a curved Ti-6Al-4V surface at 4500 K (a quarter cylinder, R = 10 cells) evaporating: rate against Eq. 19 over the shrinking arc, the melt at rest without Eq. 3's reaction; with it, reported",
+        run: evaporation_cylinder,
+    },
+    CaseDef {
         name: "evaporation-flat",
         about: "evaporation of a flat Ti-6Al-4V surface at 3300 K (Eqs. 2–6, 19): mass loss rate, metal + vapour mass, Stefan flow",
         run: evaporation_flat,
@@ -2214,6 +2219,7 @@ fn evaporation_receding(size: Size, _plots: Option<&Path>) -> Result<Outcome, St
     let (_, no_recoil) = run_receding(name, short, "recoil = false")?;
     let (_, no_reaction) = run_receding(name, short, "knudsen_layer = false")?;
     let (_, with_reaction) = run_receding(name, short, "")?;
+    let (_, inner_boundary_only) = run_receding(name, short, "recoil_reaction = false")?;
     let at = |r: &[RecedingRow]| r.last().map_or(f64::NAN, |x| x.bottom_pressure);
     let load = (at(&with_reaction) - at(&no_recoil)) / p_r;
     out.checks.push(Check::bound(
@@ -2223,6 +2229,15 @@ fn evaporation_receding(size: Size, _plots: Option<&Path>) -> Result<Outcome, St
         0.0,
         load,
         load.abs(),
+        1e-3,
+    ));
+    let full_load = (at(&inner_boundary_only) - at(&no_recoil)) / p_r;
+    out.checks.push(Check::relative(
+        name,
+        "recoil's net load on the metal with the inner boundary but no reaction (recoil_reaction = false), / p_r",
+        "1",
+        1.0,
+        full_load,
         1e-3,
     ));
     out.checks.push(Check::relative(
@@ -2243,6 +2258,233 @@ fn evaporation_receding(size: Size, _plots: Option<&Path>) -> Result<Outcome, St
         rates.iter().map(|r| format!("{:.5}", r / (flux * footprint))).collect::<Vec<_>>().join(" "),
         rows[1..].iter().map(|r| format!("{:.0}", r.bottom_pressure)).collect::<Vec<_>>().join(" "),
         worst_pressure / thrust
+    ));
+    Ok(out)
+}
+
+/// Radius of the cylinder of [`evaporation_cylinder_case`], m.
+const CYLINDER_RADIUS: f64 = 5e-5;
+
+/// A quarter of an evaporating Ti-6Al-4V cylinder (radius 50 µm, axis along y, one cell
+/// thick) in the corner of a 100 × 100 µm square: symmetry planes x = 0 and z = 0, open
+/// sides x = 100 µm and z = 100 µm, everything at 4500 K under argon, no gravity, no losses,
+/// no viscous dissipation, evaporation with the Knudsen-layer equivalent for `end` s with
+/// `cell` m cells. `physics` is added to the `[physics]` table.
+pub fn evaporation_cylinder_case(cell: f64, end: f64, physics: &str) -> String {
+    let r = CYLINDER_RADIUS;
+    format!(
+        r#"title = "a receding evaporating cylinder (a quarter)"
+[domain]
+size = [{size:e}, {cell:e}, {size:e}]
+cell = {cell:e}
+[[initial.region]]
+shape = "cylinder"
+center = [0.0, 0.0, 0.0]
+axis = [0.0, 1.0, 0.0]
+height = {cell:e}
+radius = {r:e}
+phase = "metal"
+[boundaries]
+x_min = "symmetry"
+z_min = "symmetry"
+x_max = "outflow"
+z_max = "outflow"
+ambient_temperature = {RECEDING_TEMPERATURE:.1}
+[time]
+end = {end:e}
+max_dt = 4e-8
+max_gas_courant = 1.0
+output_every = 2.5e-6
+[physics]
+flow = true
+convection = false
+radiation = false
+evaporation = true
+viscous_dissipation = false
+gravity = [0.0, 0.0, 0.0]
+{physics}
+[output]
+fields = false
+plots = false
+"#,
+        size = 2.0 * r
+    )
+}
+
+/// One output of [`evaporation_cylinder`]: time (s), evaporated metal volume (m³), the
+/// radius of a quarter circle of the metal's volume (m), the model's evaporation rate at
+/// that moment (kg/s), the largest speed of a cell of bulk metal (α₁ > 0.999, m/s) and the
+/// metal in cells with no face neighbour of half metal (crumbs torn off, m³).
+struct CylinderRow {
+    time: f64,
+    evaporated: f64,
+    radius: f64,
+    rate: f64,
+    bulk_speed: f64,
+    crumbs: f64,
+}
+
+fn cylinder_row(s: &Simulation) -> CylinderRow {
+    let g = &s.setup.grid;
+    let metal = &s.state.metal;
+    let volume = g.sum(metal) * g.cell_volume();
+    let radius = (4.0 * volume / (std::f64::consts::PI * g.cell)).sqrt();
+    let bulk_speed = crate::flow::max_cell_speed_where(g, &s.state.flux, |c| metal[c] > 0.999);
+    let st = g.stride();
+    let mut crumbs = 0.0;
+    for k in 0..g.n[2] {
+        for i in 0..g.n[0] {
+            let c = g.idx(i, 0, k);
+            if metal[c] <= 1e-6 {
+                continue;
+            }
+            let mut near = metal[c] >= 0.5;
+            for (a, ijk) in [(0, i), (2, k)] {
+                if ijk > 0 {
+                    near |= metal[c - st[a]] >= 0.5;
+                }
+                if ijk + 1 < g.n[a] {
+                    near |= metal[c + st[a]] >= 0.5;
+                }
+            }
+            if !near {
+                crumbs += metal[c] * g.cell_volume();
+            }
+        }
+    }
+    CylinderRow {
+        time: s.state.time,
+        evaporated: s.state.evaporated_volume,
+        radius,
+        rate: s.evaporation.as_ref().map_or(0.0, |e| e.report.rate),
+        bulk_speed,
+        crumbs,
+    }
+}
+
+/// Runs [`evaporation_cylinder_case`] and returns the simulation and a row per output.
+fn run_cylinder(name: &str, cell: f64, end: f64, physics: &str) -> Result<(Simulation, Vec<CylinderRow>), String> {
+    let setup = load_str(&evaporation_cylinder_case(cell, end, physics), name).map_err(|e| format!("{name}: {e}"))?;
+    let mut sim = Simulation::new(setup);
+    let (rows, _) = drive_recording(name, &mut sim, cylinder_row)?;
+    Ok((sim, rows))
+}
+
+/// A curved evaporating surface at a uniform temperature: the cylinder should shrink at
+/// j/ρ₁ and stay round and at rest while the vapour leaves radially. Checked with the
+/// recoil on the metal and the inner boundary but without Eq. 3's reaction on the vapour
+/// (`recoil_reaction = false`): the mass loss of each output interval against Eq. 19 over
+/// the arc of the current radius (R from the metal's volume), the bulk metal nearly at rest
+/// (its largest speed against the capillary speed σ/μ, the scale of parasitic currents), no
+/// metal torn off, metal + vapour mass and the energy balance. The paper's model (with the reaction) is run and
+/// reported, not checked: on this surface its reaction drives the metal at tens of m/s and
+/// tears it (docs/validation.md).
+fn evaporation_cylinder(size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
+    let mut out = Outcome::default();
+    let name = "evaporation-cylinder";
+    let (end, cells): (f64, &[f64]) = match size {
+        Size::Ci => (1e-5, &[5e-6]),
+        Size::Full => (2e-5, &[5e-6, 2.5e-6]),
+    };
+    let t = RECEDING_TEMPERATURE;
+    for &cell in cells {
+        let (sim, rows) = run_cylinder(name, cell, end, "recoil_reaction = false")?;
+        let ev = sim.evaporation.as_ref().ok_or(format!("{name}: evaporation is off"))?;
+        let rho_metal = ev.params.metal_density;
+        let m = &sim.setup.metal;
+        let p0 = sim.setup.case.boundaries.ambient_pressure;
+        let flux = eq19_written_out(m, p0, t);
+        let arc = |radius: f64| 0.5 * std::f64::consts::PI * radius * cell;
+        let resolution = CYLINDER_RADIUS / cell;
+        // every interval but the first (the transfer starts a step after the rates), against
+        // Eq. 19 over the arc at the interval's mean radius
+        let ratios: Vec<f64> = rows
+            .windows(2)
+            .skip(1)
+            .map(|w| {
+                let rate = (w[1].evaporated - w[0].evaporated) * rho_metal / (w[1].time - w[0].time);
+                rate / (flux * arc(0.5 * (w[0].radius + w[1].radius)))
+            })
+            .collect();
+        let worst = ratios.iter().copied().fold(1.0_f64, |w, r| if (r - 1.0).abs() > (w - 1.0).abs() { r } else { w });
+        let area_ratios: Vec<f64> = rows[1..].iter().map(|r| r.rate / (flux * arc(r.radius))).collect();
+        out.checks.push(Check::relative(
+            name,
+            &format!("mass loss rate of each output interval against Eq. 19 over the arc, R/h = {resolution:.0} (worst)"),
+            "1",
+            1.0,
+            worst,
+            0.03,
+        ));
+        let capillary_speed = m.surface_tension_at(t) / m.mushy_viscosity(t);
+        let bulk = rows.iter().map(|r| r.bulk_speed).fold(0.0, f64::max);
+        out.checks.push(Check::bound(
+            name,
+            &format!("bulk metal nearly at rest, R/h = {resolution:.0}: largest speed / capillary speed σ/μ"),
+            "1",
+            0.0,
+            bulk / capillary_speed,
+            bulk / capillary_speed,
+            0.05,
+        ));
+        let cylinder = 0.25 * std::f64::consts::PI * CYLINDER_RADIUS * CYLINDER_RADIUS * cell;
+        let torn = rows.iter().map(|r| r.crumbs).fold(0.0, f64::max) / cylinder;
+        out.checks.push(Check::bound(
+            name,
+            &format!("metal torn off (in cells with no face neighbour of half metal) / the cylinder's, R/h = {resolution:.0}"),
+            "1",
+            0.0,
+            torn,
+            torn,
+            1e-3,
+        ));
+        let metrics = sim.metrics();
+        out.checks.push(Check::bound(
+            name,
+            &format!("metal + vapour mass, R/h = {resolution:.0}"),
+            "1",
+            0.0,
+            metrics.mass_error_vapor,
+            metrics.mass_error_vapor.abs(),
+            1e-6,
+        ));
+        out.checks.push(Check::bound(
+            name,
+            &format!("energy balance, R/h = {resolution:.0}"),
+            "1",
+            0.0,
+            metrics.energy_error,
+            metrics.energy_error.abs(),
+            1e-8,
+        ));
+        let (first, last) = (&rows[0], &rows[rows.len() - 1]);
+        out.notes.push(format!(
+            "without the reaction, R/h = {resolution:.0}: R {:.3} → {:.3} µm in {} steps (j/ρ₁ gives {:.3} µm); interval rates / Eq. 19 over the arc: {}; \
+             the model's interface area / the arc at the outputs: {}; bulk speed at the outputs {} m/s (σ/μ = {capillary_speed:.0} m/s); crumbs {:.2e} m³",
+            first.radius * 1e6,
+            last.radius * 1e6,
+            sim.state.step,
+            (first.radius - flux / rho_metal * (last.time - first.time)) * 1e6,
+            ratios.iter().map(|r| format!("{r:.4}")).collect::<Vec<_>>().join(" "),
+            area_ratios.iter().map(|r| format!("{r:.4}")).collect::<Vec<_>>().join(" "),
+            rows.iter().map(|r| format!("{:.2}", r.bulk_speed)).collect::<Vec<_>>().join(" "),
+            rows.iter().map(|r| r.crumbs).fold(0.0, f64::max),
+        ));
+    }
+    // the paper's model: the recoil's reaction on the generated vapour (Eq. 3) as well
+    let cell = cells[0];
+    let (sim, rows) = run_cylinder(name, cell, end, "")?;
+    let m = &sim.setup.metal;
+    let capillary_speed = m.surface_tension_at(t) / m.mushy_viscosity(t);
+    let cylinder = 0.25 * std::f64::consts::PI * CYLINDER_RADIUS * CYLINDER_RADIUS * cell;
+    out.notes.push(format!(
+        "the paper's model (Eq. 3's reaction on), R/h = {:.0}: bulk speed at the outputs {} m/s ({:.2} σ/μ at the worst), \
+         metal torn off / the cylinder's {}, {} steps",
+        CYLINDER_RADIUS / cell,
+        rows.iter().map(|r| format!("{:.1}", r.bulk_speed)).collect::<Vec<_>>().join(" "),
+        rows.iter().map(|r| r.bulk_speed).fold(0.0, f64::max) / capillary_speed,
+        rows.iter().map(|r| format!("{:.1e}", r.crumbs / cylinder)).collect::<Vec<_>>().join(" "),
+        sim.state.step
     ));
     Ok(out)
 }
