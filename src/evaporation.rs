@@ -16,6 +16,9 @@
 //!   ∇·u   = Σ ṁ/ρ = (ṁ_v)_k/ρ_v − ṁ_i/ρ₁                                         (Eq. 18)
 //! ```
 //!
+//! (Eq. 3 with `recoil_reaction`; without it the metal carries the recoil whole, which on a
+//! curved hot surface is what keeps the melt from being torn: docs/model.md, readings)
+//!
 //! where cell k is the Region III cell whose centre lies within ΔL/2 of the line from cell
 //! i's centre along its outward normal −n_i (n = ∇α₁/|∇α₁| points into the metal, ERRATA.md)
 //! and is nearest to cell i, ū_t and ρ̄_t are the mean velocity and density of the Region V

@@ -101,7 +101,7 @@ pub const CASES: &[CaseDef] = &[
     },
     CaseDef {
         name: "evaporation-cylinder",
-        about: "a curved Ti-6Al-4V surface at 4500 K (a quarter cylinder, R = 10 cells) evaporating: rate against Eq. 19 over the shrinking arc, the melt at rest without Eq. 3's reaction; with it, reported",
+        about: "a curved Ti-6Al-4V surface at 4500 K (a quarter cylinder, R = 10 cells) evaporating: rate against Eq. 19 over the shrinking arc, the metal intact and nearly at rest without Eq. 3's reaction; the paper's model (which tears it) reported",
         run: evaporation_cylinder,
     },
     CaseDef {
@@ -2142,7 +2142,8 @@ fn run_receding(name: &str, end: f64, physics: &str) -> Result<(Simulation, Vec<
 /// generated vapour (Eq. 3) are equal and opposite, so with the Knudsen-layer equivalent the
 /// metal carries j U only — the recoil does not load it (the pair's pressure is a layer of
 /// −p_r between the surface and the generated vapour) — while the recoil without its
-/// reaction (`knudsen_layer = false`) adds p_r: p₁ = p_r + j U.
+/// reaction (`knudsen_layer = false`) adds p_r: p₁ = p_r + j U. With the inner boundary but
+/// without the reaction (`recoil_reaction = false`) the recoil's load is p_r whole.
 fn evaporation_receding(size: Size, _plots: Option<&Path>) -> Result<Outcome, String> {
     let mut out = Outcome::default();
     let name = "evaporation-receding";
