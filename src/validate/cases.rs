@@ -2125,10 +2125,7 @@ fn receding_row(s: &Simulation) -> RecedingRow {
 
 /// Runs [`evaporation_receding_case`] and returns the simulation and a row per output.
 fn run_receding(name: &str, end: f64, physics: &str) -> Result<(Simulation, Vec<RecedingRow>), String> {
-    let setup = load_str(&evaporation_receding_case(end, physics), name).map_err(|e| format!("{name}: {e}"))?;
-    let mut sim = Simulation::new(setup);
-    let (rows, _) = drive_recording(name, &mut sim, receding_row)?;
-    Ok((sim, rows))
+    run_recorded(name, &evaporation_receding_case(end, physics), receding_row)
 }
 
 /// A surface that recedes while it evaporates, 0.7 (CI) to 1.4 cells in all, crossing a cell face
@@ -2365,10 +2362,7 @@ fn cylinder_row(s: &Simulation) -> CylinderRow {
 
 /// Runs [`evaporation_cylinder_case`] and returns the simulation and a row per output.
 fn run_cylinder(name: &str, cell: f64, end: f64, physics: &str) -> Result<(Simulation, Vec<CylinderRow>), String> {
-    let setup = load_str(&evaporation_cylinder_case(cell, end, physics), name).map_err(|e| format!("{name}: {e}"))?;
-    let mut sim = Simulation::new(setup);
-    let (rows, _) = drive_recording(name, &mut sim, cylinder_row)?;
-    Ok((sim, rows))
+    run_recorded(name, &evaporation_cylinder_case(cell, end, physics), cylinder_row)
 }
 
 /// A curved evaporating surface at a uniform temperature: the cylinder should shrink at
@@ -2824,9 +2818,14 @@ fn drive_recording<T>(name: &str, sim: &mut Simulation, mut record: impl FnMut(&
 
 /// Builds and runs a case, collecting the metrics at every output.
 fn simulate(name: &str, toml: &str) -> Result<(Simulation, Vec<Metrics>), String> {
+    run_recorded(name, toml, |s| s.metrics())
+}
+
+/// Builds and runs a case (TOML text), collecting `record` of every output.
+fn run_recorded<T>(name: &str, toml: &str, record: impl FnMut(&Simulation) -> T) -> Result<(Simulation, Vec<T>), String> {
     let setup = load_str(toml, name).map_err(|e| format!("{name}: {e}"))?;
     let mut sim = Simulation::new(setup);
-    let (rows, _) = drive_recording(name, &mut sim, |s| s.metrics())?;
+    let (rows, _) = drive_recording(name, &mut sim, record)?;
     Ok((sim, rows))
 }
 
