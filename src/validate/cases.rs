@@ -2463,7 +2463,7 @@ fn evaporation_cylinder(size: Size, _plots: Option<&Path>) -> Result<Outcome, St
             ratios.iter().map(|r| format!("{r:.4}")).collect::<Vec<_>>().join(" "),
             area_ratios.iter().map(|r| format!("{r:.4}")).collect::<Vec<_>>().join(" "),
             rows.iter().map(|r| format!("{:.2}", r.bulk_speed)).collect::<Vec<_>>().join(" "),
-            rows.iter().map(|r| r.crumbs).fold(0.0, f64::max),
+            torn * cylinder,
         ));
     }
     // the paper's model: the recoil's reaction on the generated vapour (Eq. 3) as well
