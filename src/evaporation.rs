@@ -26,9 +26,11 @@
 //!
 //! Two readings, documented in docs/validation.md: Eq. 19's α₁/ΔL is the interface area per
 //! volume of a surface cell whose interface lies on a cell face; keyhole uses the cell's
-//! interface area A_i = ΔL² Σ_a |n_a| [(α_i − α_{i−a})⁺ + (α_i − α_{i+a})⁺], which is α₁/ΔL·V
+//! interface area A_i = ΔL² Σ_a Σ_± ½(|n_a(i)| + |n_a(i±a)|) (α_i − α_{i±a})⁺, which is α₁/ΔL·V
 //! there and sums to the true area of a plane at any position and orientation, so the mass
-//! loss does not depend on where the interface sits in its cells. Eq. 4 heats the new vapour
+//! loss does not depend on where the interface sits in its cells. The mean of the two cells'
+//! normals is the normal at the face, where the interface crosses the line of cells; with the
+//! cell's own normal alone a curve's area came out short by about 0.27 ΔL/R (first order). Eq. 4 heats the new vapour
 //! to T_i with the metal's heat capacity; in the enthalpy form the vapour is formed with its
 //! own enthalpy at T_i, and the difference to the metal enthalpy it came from is booked in the
 //! energy budget as `evaporation`.
@@ -212,6 +214,12 @@ impl Evaporation {
     /// Interior cell index of the signed cell position `q`, wrapped on periodic axes;
     /// `None` outside a non-periodic side.
     fn interior(&self, q: [isize; 3]) -> Option<usize> {
+        self.interior_position(q).map(|w| self.grid.idx(w[0], w[1], w[2]))
+    }
+
+    /// Cell position (i, j, k) of the signed position `q`, wrapped on periodic axes; `None`
+    /// outside a non-periodic side.
+    fn interior_position(&self, q: [isize; 3]) -> Option<[usize; 3]> {
         let g = &self.grid;
         let mut w = [0usize; 3];
         for a in 0..3 {
@@ -224,7 +232,7 @@ impl Evaporation {
                 q[a] as usize
             };
         }
-        Some(g.idx(w[0], w[1], w[2]))
+        Some(w)
     }
 
     /// The face neighbours of interior cell (i, j, k) that are interior cells.
@@ -305,7 +313,30 @@ impl Evaporation {
                 e[a] = -1.0;
                 e
             };
-            let area = h * h * (0..3).map(|a| normal[a].abs() * drop[a]).sum::<f64>();
+            // each drop counts with the mean of this cell's and the neighbour's |n_a|: the
+            // normal halfway across the face, where the interface crosses the line of cells
+            // (this cell's own normal, inside the crossing, under-counts a curve by ≈ 0.27 ΔL/R)
+            let mut weighted = 0.0;
+            for a in 0..3 {
+                if n[a] == 1 {
+                    continue;
+                }
+                for dir in [-1isize, 1] {
+                    let d = (metal[c] - self.neighbour_value(metal, ijk, a, dir)).max(0.0);
+                    if d == 0.0 {
+                        continue;
+                    }
+                    let mut q = ijk.map(|v| v as isize);
+                    q[a] += dir;
+                    let across = self.interior_position(q).and_then(|q| {
+                        let gq = self.youngs_gradient(metal, q);
+                        let norm_q = (gq[0] * gq[0] + gq[1] * gq[1] + gq[2] * gq[2]).sqrt();
+                        (norm_q > 0.0).then(|| gq[a].abs() / norm_q)
+                    });
+                    weighted += d * across.map_or(normal[a].abs(), |nq| 0.5 * (normal[a].abs() + nq));
+                }
+            }
+            let area = h * h * weighted;
             if area <= 0.0 {
                 continue;
             }
@@ -575,6 +606,60 @@ mod tests {
         // the side walls see no interface beyond them: one column pair's share is missing
         let edge = normal[0] * normal[0] / normal[2] * h * h;
         (r.rate / (m.evaporation_mass_flux(t, 101e3) * (area - edge)), r.unmapped_cells, r.generated_vapor_cells)
+    }
+
+    /// A 2D circle of metal of radius `radius` cells, centred off the cell corners, its cell
+    /// fractions sampled on 32 × 32 points per cell: Σ rates / (j × its perimeter × ΔL).
+    fn circle(radius: f64) -> f64 {
+        let n = (2.0 * radius) as usize + 8;
+        let h = 5e-6;
+        let g = Grid::new([n, 1, n], h, [0.0; 3], [false, true, false], 2);
+        let m = ti6al4v();
+        let table = ThermalTable::new(&ti6al4v_vapor(), false, 6000.0);
+        let t = m.boiling + 150.0;
+        let centre = [n as f64 / 2.0 + 0.21, n as f64 / 2.0 + 0.37];
+        let sub = 32;
+        let mut metal = g.zeros();
+        for k in 0..n {
+            for i in 0..n {
+                let mut inside = 0;
+                for a in 0..sub {
+                    for b in 0..sub {
+                        let x = i as f64 + (a as f64 + 0.5) / sub as f64 - centre[0];
+                        let z = k as f64 + (b as f64 + 0.5) / sub as f64 - centre[1];
+                        inside += usize::from(x * x + z * z < radius * radius);
+                    }
+                }
+                metal[g.idx(i, 0, k)] = inside as f64 / (sub * sub) as f64;
+            }
+        }
+        g.fill_zero_gradient_halos(&mut metal);
+        let params = EvaporationParams {
+            ambient_pressure: 101e3,
+            metal_density: 4000.0,
+            vapor_density: 1.0,
+            recoil: true,
+            knudsen_layer: true,
+            recoil_reaction: true,
+            inner_boundary_permeability: 5.56e6,
+            max_dt: 1e-9,
+        };
+        let mut ev = Evaporation::new(&g, params);
+        let r = ev.update(&m, &table, &metal, &g.filled(t), &[g.zeros(), g.zeros(), g.zeros()], &g.zeros());
+        let area = 2.0 * std::f64::consts::PI * radius * h * h;
+        r.rate / (m.evaporation_mass_flux(t, 101e3) * area)
+    }
+
+    /// A curved interface evaporates over its own area: within 1 % at 5, 10 and 20 cells per
+    /// radius. With each cell's own normal alone the area fell short by about 0.27 ΔL/R
+    /// (0.950, 0.975, 0.986 of it; docs/validation.md).
+    #[test]
+    fn a_circle_evaporates_over_its_own_perimeter() {
+        for radius in [5.0, 10.0, 20.0] {
+            let ratio = circle(radius);
+            eprintln!("R/ΔL = {radius}: area ratio {ratio:.5}");
+            assert!((ratio - 1.0).abs() < 0.01, "R/ΔL = {radius}: {ratio}");
+        }
     }
 
     /// The evaporating area is the plane's at any angle and any position in its cells

@@ -2409,7 +2409,7 @@ fn evaporation_cylinder(size: Size, _plots: Option<&Path>) -> Result<Outcome, St
             "1",
             1.0,
             worst,
-            0.03,
+            0.01,
         ));
         let capillary_speed = m.surface_tension_at(t) / m.mushy_viscosity(t);
         let bulk = rows.iter().map(|r| r.bulk_speed).fold(0.0, f64::max);
