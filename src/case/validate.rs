@@ -526,6 +526,7 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
                     refractive_index: m.refractive_index,
                     attenuation: m.attenuation,
                     threshold: l.reflection_threshold,
+                    symmetry: [0, 1, 2].map(|a| [faces[2 * a] == FaceKind::Symmetry, faces[2 * a + 1] == FaceKind::Symmetry]),
                 }),
             };
             laser_setup = Some(LaserSetup {

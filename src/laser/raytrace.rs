@@ -36,7 +36,11 @@
 //!   gas length l_0 of a cell sums C_e (1 − α′) ΔL over the cells strictly closer along the
 //!   ray; the metal depth l_p − l_0 is clamped at 0; C_r then makes the ray deposit exactly
 //!   q_T (a cuboid without metal leaves q_T in Cell i, which has metal);
-//! - rays leaving the domain through a non-periodic face escape; periodic faces wrap;
+//! - rays leaving the domain through a non-periodic face escape; periodic faces wrap; a
+//!   symmetry face is a mirror: the ray goes on into the mirror image of the domain (its
+//!   cells read from their images inside, its direction and normals reflected there), so a
+//!   half domain traces what the whole one would (unit test); so does a refracted ray's
+//!   energy cuboid, whose cells beyond the plane deposit into their images;
 //! - a ray below the threshold, at the bounce cap or at the length cap stops; its power is
 //!   the residual (not absorbed).
 //!
@@ -73,6 +77,18 @@ pub struct RayOptics {
     pub attenuation: f64,
     /// A ray is followed until it keeps less than this fraction of its first energy (step 5).
     pub threshold: f64,
+    /// Which domain faces, [low, high] along x, y, z, are symmetry planes (mirrors for rays).
+    pub symmetry: [[bool; 2]; 3],
+}
+
+/// Per axis, whether a cell of a ray's walk is the mirror image of the interior cell it
+/// reads (an odd number of symmetry planes crossed).
+type Flip = [bool; 3];
+
+/// `v` reflected along the flipped axes (between the walk's frame and the cell's).
+#[inline]
+fn mirrored(v: [f64; 3], flip: Flip) -> [f64; 3] {
+    [0, 1, 2].map(|a| if flip[a] { -v[a] } else { v[a] })
 }
 
 /// What one trace did, besides the power account.
@@ -160,8 +176,13 @@ struct Tracer<'a> {
 enum March {
     /// The next incident cell: the ray meets the surface there with all that is left of it.
     Hit {
+        /// The interior cell (the image's original where the ray crossed a symmetry plane).
         cell: [isize; 3],
+        /// In the walk's frame.
         normal: Option<[f64; 3]>,
+        flip: Flip,
+        /// Where the walk met it (beyond a symmetry plane: outside the domain).
+        at: [isize; 3],
     },
     /// A thin interface cell (α′ < 1/2, facing normal, within ΔL/2 of the ray, and no cell
     /// with half metal or more right behind it along the ray): it intercepts part of the ray
@@ -170,6 +191,8 @@ enum March {
         cell: [isize; 3],
         normal: Option<[f64; 3]>,
         alpha: f64,
+        flip: Flip,
+        at: [isize; 3],
     },
     Escaped,
     Capped,
@@ -187,8 +210,8 @@ struct Walk {
     t_max: [f64; 3],
     t_delta: [f64; 3],
     /// The last cell with half metal or more and a normal not facing the ray that the ray
-    /// crossed (the fallback incidence).
-    last: Option<([isize; 3], [f64; 3])>,
+    /// crossed (the fallback incidence): (cell, normal in the walk's frame, flip, where met).
+    last: Option<([isize; 3], [f64; 3], Flip, [isize; 3])>,
     /// A qualifying cell below half metal, held while the next LOOK_AHEAD cells are looked at.
     pending: Option<Held>,
 }
@@ -197,8 +220,11 @@ struct Walk {
 #[derive(Clone, Copy)]
 struct Held {
     cell: [isize; 3],
+    /// In the walk's frame.
     normal: Option<[f64; 3]>,
     alpha: f64,
+    flip: Flip,
+    at: [isize; 3],
     /// Cells along the ray still to look at.
     left: usize,
     /// The traversal right behind it (current cell, t_max), where the walk resumes when the
@@ -281,13 +307,16 @@ impl Tracer<'_> {
         true
     }
 
-    /// α′_1 of cell `c`, wrapped on periodic axes and clamped to the domain on the others
-    /// (zero gradient across the boundary).
+    /// α′_1 of cell `c`, wrapped on periodic axes, mirrored at symmetry faces and clamped to
+    /// the domain on the others (zero gradient across the boundary).
     #[inline]
     fn alpha_clamped(&self, mut c: [isize; 3]) -> f64 {
         for a in 0..3 {
             if c[a] < 0 || c[a] >= self.n[a] {
-                c[a] = if self.grid.periodic[a] { c[a].rem_euclid(self.n[a]) } else { c[a].clamp(0, self.n[a] - 1) };
+                c[a] = match self.fold_axis(a, c[a]) {
+                    Some((v, _)) => v,
+                    None => c[a].clamp(0, self.n[a] - 1),
+                };
             }
         }
         self.alpha(self.index(c))
@@ -342,19 +371,45 @@ impl Tracer<'_> {
         Some(best.map_or(g, |b| b.0))
     }
 
-    /// Wraps a cell index on periodic axes; `None` once it has left the domain.
+    /// The interior index along axis `a` of position `v`: wrapped on a periodic axis,
+    /// reflected at symmetry faces (with whether it is a mirror image); `None` once it is
+    /// beyond any other face.
     #[inline]
-    fn wrap(&self, mut c: [isize; 3]) -> Option<[isize; 3]> {
-        for a in 0..3 {
-            if c[a] < 0 || c[a] >= self.n[a] {
-                if self.grid.periodic[a] {
-                    c[a] = c[a].rem_euclid(self.n[a]);
-                } else {
+    fn fold_axis(&self, a: usize, mut v: isize) -> Option<(isize, bool)> {
+        let n = self.n[a];
+        if self.grid.periodic[a] {
+            return Some((v.rem_euclid(n), false));
+        }
+        let mut flip = false;
+        loop {
+            if v < 0 {
+                if !self.optics.symmetry[a][0] {
                     return None;
                 }
+                v = -1 - v;
+            } else if v >= n {
+                if !self.optics.symmetry[a][1] {
+                    return None;
+                }
+                v = 2 * n - 1 - v;
+            } else {
+                return Some((v, flip));
+            }
+            flip = !flip;
+        }
+    }
+
+    /// The interior cell that cell `c` of a walk reads, and which axes it is mirrored on;
+    /// `None` once the walk has left the domain.
+    #[inline]
+    fn fold(&self, mut c: [isize; 3]) -> Option<([isize; 3], Flip)> {
+        let mut flip = [false; 3];
+        for a in 0..3 {
+            if c[a] < 0 || c[a] >= self.n[a] {
+                (c[a], flip[a]) = self.fold_axis(a, c[a])?;
             }
         }
-        Some(c)
+        Some((c, flip))
     }
 
     /// Starts the walk of the reflected ray from the centre of cell `start` along `d` (unit).
@@ -391,18 +446,18 @@ impl Tracer<'_> {
             let next = if w.t_max[a] <= self.max_march {
                 w.cell[a] += w.step[a];
                 w.t_max[a] += w.t_delta[a];
-                self.wrap(w.cell).ok_or(March::Escaped)
+                self.fold(w.cell).ok_or(March::Escaped)
             } else {
                 Err(March::Capped)
             };
-            let c = match next {
+            let (c, flip) = match next {
                 Ok(c) => c,
                 // a held thin cell is met before the ray leaves; the walk comes back here
                 Err(end) => {
                     return match w.pending.take() {
                         Some(held) => {
                             (w.cell, w.t_max) = held.resume;
-                            March::Thin { cell: held.cell, normal: held.normal, alpha: held.alpha }
+                            March::Thin { cell: held.cell, normal: held.normal, alpha: held.alpha, flip: held.flip, at: held.at }
                         }
                         None => end,
                     };
@@ -416,8 +471,8 @@ impl Tracer<'_> {
                 // (the metal is there either way; the candidate's heat capacity is not)
                 if alpha >= 0.5 {
                     w.pending = None;
-                    let normal = self.normal(c).filter(|n| dot(d, *n) > 0.0).or(held.normal);
-                    return March::Hit { cell: c, normal };
+                    let normal = self.normal(c).map(|n| mirrored(n, flip)).filter(|n| dot(d, *n) > 0.0).or(held.normal);
+                    return March::Hit { cell: c, normal, flip, at: w.cell };
                 }
                 // nothing substantive behind it: the candidate takes only its share, and the
                 // walk goes on right behind it
@@ -425,7 +480,7 @@ impl Tracer<'_> {
                     // nothing substantive behind it: a thin interface the ray crosses
                     w.pending = None;
                     (w.cell, w.t_max) = held.resume;
-                    return March::Thin { cell: held.cell, normal: held.normal, alpha: held.alpha };
+                    return March::Thin { cell: held.cell, normal: held.normal, alpha: held.alpha, flip: held.flip, at: held.at };
                 }
                 w.pending = Some(Held { left: held.left - 1, ..held });
                 continue;
@@ -444,22 +499,23 @@ impl Tracer<'_> {
                 // cannot be the next incident cell
                 continue;
             }
-            let normal = self.normal(c);
+            // in the walk's frame (reflected back where the cell is a mirror image)
+            let normal = self.normal(c).map(|n| mirrored(n, flip));
             match normal {
                 Some(n) if dot(d, n) > 0.0 && alpha < 0.5 => {
-                    w.pending = Some(Held { cell: c, normal, alpha, left: LOOK_AHEAD, resume: (w.cell, w.t_max) })
+                    w.pending = Some(Held { cell: c, normal, alpha, flip, at: w.cell, left: LOOK_AHEAD, resume: (w.cell, w.t_max) })
                 }
-                Some(n) if dot(d, n) > 0.0 => return March::Hit { cell: c, normal },
+                Some(n) if dot(d, n) > 0.0 => return March::Hit { cell: c, normal, flip, at: w.cell },
                 // a substantive cell whose normal does not face the ray: the fallback below
-                Some(n) if alpha >= 0.5 => w.last = Some((c, n)),
+                Some(n) if alpha >= 0.5 => w.last = Some((c, n, flip, w.cell)),
                 Some(_) => {}
                 // inside the metal without having met a cell that qualifies (a grazing ray
                 // through noisy normals): it meets the surface at the last cell with half metal
                 // or more it crossed, or here at normal incidence if it crossed none
                 None if alpha >= 0.5 => {
                     return match w.last {
-                        Some((lc, ln)) => March::Hit { cell: lc, normal: Some(ln) },
-                        None => March::Hit { cell: c, normal: None },
+                        Some((lc, ln, lf, la)) => March::Hit { cell: lc, normal: Some(ln), flip: lf, at: la },
+                        None => March::Hit { cell: c, normal: None, flip, at: w.cell },
                     };
                 }
                 None => {}
@@ -498,8 +554,12 @@ impl Tracer<'_> {
             lo[a] = start[a] + (e.min(0.0) - 1.0).floor() as isize;
             hi[a] = start[a] + (e.max(0.0) + 1.0).ceil() as isize;
             if !self.grid.periodic[a] {
-                lo[a] = lo[a].max(0);
-                hi[a] = hi[a].min(self.n[a] - 1);
+                if !self.optics.symmetry[a][0] {
+                    lo[a] = lo[a].max(0);
+                }
+                if !self.optics.symmetry[a][1] {
+                    hi[a] = hi[a].min(self.n[a] - 1);
+                }
             }
         }
         let cells = &mut scratch.cuboid;
@@ -520,7 +580,8 @@ impl Tracer<'_> {
                     if c_e <= 0.0 {
                         continue;
                     }
-                    let Some(c) = self.wrap([x, y, z]) else { continue };
+                    // beyond a symmetry plane: the image's original takes the deposit
+                    let Some((c, _)) = self.fold([x, y, z]) else { continue };
                     let m = self.index(c);
                     cells.push((l_p, m, c_e, self.alpha(m)));
                 }
@@ -573,7 +634,8 @@ impl Tracer<'_> {
         out: &mut Vec<(usize, f64)>,
         mut segments: Option<&mut Vec<Segment>>,
     ) -> (f64, f64) {
-        let center = |c: [isize; 3]| self.grid.center(c[0] as usize, c[1] as usize, c[2] as usize);
+        let h = self.grid.cell;
+        let center = |c: [isize; 3]| [0, 1, 2].map(|a| self.grid.origin[a] + (c[a] as f64 + 0.5) * h);
         let (mut escaped, mut residual) = (0.0, 0.0);
         let mut pieces = std::mem::take(&mut scratch.pieces);
         pieces.clear();
@@ -614,17 +676,20 @@ impl Tracer<'_> {
             loop {
                 let m = self.next_incidence(&mut walk);
                 let (to, power) = match m {
-                    March::Thin { cell: c, alpha, .. } => (Some(c), q_r * (alpha - intercepted).max(0.0)),
-                    March::Hit { cell: c, .. } => (Some(c), q_r * (1.0 - intercepted)),
+                    March::Thin { at, alpha, .. } => (Some(at), q_r * (alpha - intercepted).max(0.0)),
+                    March::Hit { at, .. } => (Some(at), q_r * (1.0 - intercepted)),
                     March::Escaped | March::Capped => (None, q_r * (1.0 - intercepted)),
                 };
                 if let Some(seg) = segments.as_deref_mut().filter(|_| power > 0.0) {
+                    // drawn where the walk went (beyond a symmetry plane: in the mirror image)
                     let from = center(cell);
                     let to = to.map_or_else(|| self.exit_point(from, v_r), center);
                     seg.push(Segment { from, to, power });
                 }
                 match m {
-                    March::Thin { cell: c, normal: nj, alpha } => {
+                    // the next piece starts in the cell's own frame: direction and normal
+                    // reflected back where the walk met it as a mirror image
+                    March::Thin { cell: c, normal: nj, alpha, flip, .. } => {
                         if power <= 0.0 {
                             continue;
                         }
@@ -636,10 +701,10 @@ impl Tracer<'_> {
                         }
                         stats.split += 1;
                         launched += 1;
-                        pieces.push((c, v_r, power, nj, bounces + 1));
+                        pieces.push((c, mirrored(v_r, flip), power, nj.map(|n| mirrored(n, flip)), bounces + 1));
                     }
-                    March::Hit { cell: c, normal: nj } => {
-                        pieces.push((c, v_r, power, nj, bounces + 1));
+                    March::Hit { cell: c, normal: nj, flip, .. } => {
+                        pieces.push((c, mirrored(v_r, flip), power, nj.map(|n| mirrored(n, flip)), bounces + 1));
                         launched += 1;
                         break;
                     }
@@ -778,7 +843,7 @@ mod tests {
     use crate::laser::SurfaceAbsorption;
 
     fn optics() -> RayOptics {
-        RayOptics { epsilon: 0.2, refractive_index: 3.47, attenuation: 1.92e5, threshold: 0.01 }
+        RayOptics { epsilon: 0.2, refractive_index: 3.47, attenuation: 1.92e5, threshold: 0.01, symmetry: [[false; 2]; 3] }
     }
 
     fn beam(r: f64, focus: f64) -> Beam {
@@ -923,7 +988,7 @@ mod tests {
         let down = [0.0, 0.0, -1.0];
         assert!(tracer.normal([5, 5, 6]).is_some_and(|n| dot(n, down) < 0.0), "the sheet cell's normal faces up");
         match tracer.march([5, 5, 12], down) {
-            March::Hit { cell, normal } => {
+            March::Hit { cell, normal, .. } => {
                 assert_eq!(cell, [5, 5, 6]);
                 assert!(normal.is_some_and(|n| dot(n, down) > 0.9), "{normal:?}");
             }
@@ -960,6 +1025,74 @@ mod tests {
         assert!((at(5) / at(6) - e * half).abs() < 1e-12, "{}", at(5) / at(6));
         // below it the metal depth has grown by half a cell only
         assert!((at(4) / at(5) - (-1.92e5 * 0.5 * h).exp() / half).abs() < 1e-12);
+    }
+
+    /// A tilted elliptic keyhole cut into a plate, symmetric about the plane y = 0, on a grid
+    /// of `ny` cells across from `y0` (m): the metal's fractions with zero-gradient halos.
+    fn tilted_keyhole(ny: usize, y0: f64) -> (Grid, Vec<f64>) {
+        let h = 5e-6;
+        let n = [32, ny, 36];
+        let g = Grid::new(n, h, [0.0, y0, 0.0], [false; 3], 2);
+        let mut a = g.zeros();
+        let (c, semi, tilt) = ([80e-6, 0.0, 140e-6], [28e-6, 22e-6, 70e-6], 15f64.to_radians());
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    let x = g.center(i, j, k);
+                    let (dx, dy, dz) = (x[0] - c[0], x[1] - c[1], x[2] - c[2]);
+                    // the ellipsoid's axes tilted about y: its front wall leans like a moving keyhole's
+                    let (u, w) = (dx * tilt.cos() - dz * tilt.sin(), dx * tilt.sin() + dz * tilt.cos());
+                    let r = ((u / semi[0]).powi(2) + (dy / semi[1]).powi(2) + (w / semi[2]).powi(2)).sqrt();
+                    // distance from the wall, roughly, in cells
+                    let outside_hole = ((r - 1.0) * semi[1] / h + 0.5).clamp(0.0, 1.0);
+                    let below_top = ((140e-6 - x[2]) / h + 0.5).clamp(0.0, 1.0);
+                    a[g.idx(i, j, k)] = outside_hole.min(below_top);
+                }
+            }
+        }
+        g.fill_zero_gradient_halos(&mut a);
+        (g, a)
+    }
+
+    /// A symmetry face is a mirror for rays and for the energy cuboid: half of a keyhole
+    /// symmetric about y = 0, traced with the symmetry face y_min, receives the same heat
+    /// as that half of the whole keyhole (to round-off) and half its power; the same half
+    /// with y_min a plain face (rays escape there) does not.
+    #[test]
+    fn a_symmetry_face_traces_half_of_the_whole() {
+        let h = 5e-6;
+        let (full, a_full) = tilted_keyhole(32, -16.0 * h);
+        let (half, a_half) = tilted_keyhole(16, 0.0);
+        let b = beam(30e-6, 140e-6);
+        let st = BeamState { position: [83e-6, 0.0], power: 200.0, velocity: [0.0; 2] };
+        let mirror = RayOptics { symmetry: [[false; 2], [true, false], [false; 2]], ..optics() };
+        let mut q_full = full.zeros();
+        let (p_full, s_full) = trace(&full, &b, &optics(), &st, &a_full, &mut q_full, None);
+        let mut q_half = half.zeros();
+        let (p_half, s_half) = trace(&half, &b, &mirror, &st, &a_half, &mut q_half, None);
+        let mut q_open = half.zeros();
+        let (p_open, _) = trace(&half, &b, &optics(), &st, &a_half, &mut q_open, None);
+        let q_max = q_full.iter().fold(0.0f64, |m, &q| m.max(q));
+        let (mut worst, mut worst_open) = (0.0f64, 0.0f64);
+        for k in 0..36 {
+            for j in 0..16 {
+                for i in 0..32 {
+                    let whole = q_full[full.idx(i, j + 16, k)];
+                    worst = worst.max((q_half[half.idx(i, j, k)] - whole).abs() / q_max);
+                    worst_open = worst_open.max((q_open[half.idx(i, j, k)] - whole).abs() / q_max);
+                }
+            }
+        }
+        eprintln!(
+            "whole {p_full:?} ({} hits), half {p_half:?} ({} hits), without the mirror {p_open:?}; worst heat difference {worst:.2e} (without {worst_open:.2e}) of the peak",
+            s_full.hits, s_half.hits
+        );
+        assert!(p_full.absorbed / p_full.incident > 0.5, "the keyhole traps the beam: {p_full:?}");
+        assert!(worst < 1e-9, "{worst}");
+        for (x, y) in [(p_half.incident, p_full.incident), (p_half.absorbed, p_full.absorbed), (p_half.escaped, p_full.escaped)] {
+            assert!((2.0 * x - y).abs() < 1e-9 * p_full.incident, "{p_half:?} against {p_full:?}");
+        }
+        assert!(worst_open > 1e-2 && p_open.escaped > 1.5 * p_half.escaped, "{worst_open}, {p_open:?}");
     }
 
     #[test]

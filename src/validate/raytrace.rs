@@ -19,7 +19,7 @@ use std::path::Path;
 
 /// Ti-6Al-4V's optics (Table 1; γ as read in ERRATA.md) with the default threshold.
 pub fn ti64_optics() -> RayOptics {
-    RayOptics { epsilon: 0.2, refractive_index: 3.47, attenuation: 1.92e5, threshold: 0.01 }
+    RayOptics { epsilon: 0.2, refractive_index: 3.47, attenuation: 1.92e5, threshold: 0.01, symmetry: [[false; 2]; 3] }
 }
 
 fn beam(radius: f64, focus_z: f64) -> Beam {
