@@ -724,12 +724,21 @@ impl Tracer<'_> {
         (escaped, residual)
     }
 
-    /// Where a ray from `from` (m) along `v` leaves the domain box (for rays_NNNN.vtp).
+    /// Where a ray from `from` (m) along `v` leaves the domain box (for rays_NNNN.vtp), or
+    /// the box with its mirror images beyond symmetry faces (a ray escapes through the far
+    /// side of the image).
     fn exit_point(&self, from: [f64; 3], v: [f64; 3]) -> [f64; 3] {
         let l = 2.0 * self.grid.cell * (self.n[0] + self.n[1] + self.n[2]) as f64;
-        let b = self.grid.bounds();
+        let mut b = self.grid.bounds();
         let mut t = l;
         for a in 0..3 {
+            let size = b[a][1] - b[a][0];
+            match self.optics.symmetry[a] {
+                [true, true] => continue, // mirrors on both sides: it leaves along the others
+                [true, false] => b[a][0] -= size,
+                [false, true] => b[a][1] += size,
+                [false, false] => {}
+            }
             if v[a] > 0.0 {
                 t = t.min((b[a][1] - from[a]) / v[a]);
             } else if v[a] < 0.0 {
@@ -1093,6 +1102,14 @@ mod tests {
             assert!((2.0 * x - y).abs() < 1e-9 * p_full.incident, "{p_half:?} against {p_full:?}");
         }
         assert!(worst_open > 1e-2 && p_open.escaped > 1.5 * p_half.escaped, "{worst_open}, {p_open:?}");
+        // the drawn rays (rays_NNNN.vtp) go on into the mirror image and end inside it
+        let mut segments = Vec::new();
+        let mut q = half.zeros();
+        trace(&half, &b, &mirror, &st, &a_half, &mut q, Some(&mut segments));
+        let image = [[0.0, 160e-6], [-80e-6, 80e-6], [0.0, 180e-6]];
+        let inside = |p: [f64; 3]| (0..3).all(|a| p[a] >= image[a][0] - 1e-12 && p[a] <= image[a][1] + 1e-12);
+        assert!(segments.iter().all(|s| inside(s.from) && inside(s.to)));
+        assert!(segments.iter().any(|s| s.to[1] < 0.0), "no ray drawn beyond the symmetry plane");
     }
 
     #[test]
