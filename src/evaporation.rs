@@ -568,6 +568,20 @@ mod tests {
     use crate::materials::{ti6al4v, ti6al4v_vapor};
     use crate::vof::geometry::cut_volume;
 
+    /// The paper's model with the test cases' densities.
+    fn test_params() -> EvaporationParams {
+        EvaporationParams {
+            ambient_pressure: 101e3,
+            metal_density: 4000.0,
+            vapor_density: 1.0,
+            recoil: true,
+            knudsen_layer: true,
+            recoil_reaction: true,
+            inner_boundary_permeability: 5.56e6,
+            max_dt: 1e-9,
+        }
+    }
+
     /// A 2D plane interface at angle `theta` (rad) from horizontal, offset `offset` cells:
     /// returns (Σ rates / (j × plane area in the domain), unmapped cells, III cells).
     fn plane(theta: f64, offset: f64) -> (f64, usize, usize) {
@@ -589,16 +603,7 @@ mod tests {
         g.fill_zero_gradient_halos(&mut metal);
         let temperature = g.filled(t);
         let velocity = [g.zeros(), g.zeros(), g.zeros()];
-        let params = EvaporationParams {
-            ambient_pressure: 101e3,
-            metal_density: 4000.0,
-            vapor_density: 1.0,
-            recoil: true,
-            knudsen_layer: true,
-            recoil_reaction: true,
-            inner_boundary_permeability: 5.56e6,
-            max_dt: 1e-9,
-        };
+        let params = test_params();
         let mut ev = Evaporation::new(&g, params);
         let r = ev.update(&m, &table, &metal, &temperature, &velocity, &g.zeros());
         // the plane's length in the domain: nx cells across (it leaves through the sides)
@@ -634,16 +639,7 @@ mod tests {
             }
         }
         g.fill_zero_gradient_halos(&mut metal);
-        let params = EvaporationParams {
-            ambient_pressure: 101e3,
-            metal_density: 4000.0,
-            vapor_density: 1.0,
-            recoil: true,
-            knudsen_layer: true,
-            recoil_reaction: true,
-            inner_boundary_permeability: 5.56e6,
-            max_dt: 1e-9,
-        };
+        let params = test_params();
         let mut ev = Evaporation::new(&g, params);
         let r = ev.update(&m, &table, &metal, &g.filled(t), &[g.zeros(), g.zeros(), g.zeros()], &g.zeros());
         let area = 2.0 * std::f64::consts::PI * radius * h * h;
