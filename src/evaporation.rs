@@ -190,6 +190,100 @@ impl Evaporation {
         self.report = snap.report;
     }
 
+    /// Writes what the last update set into a checkpoint: the next step's phase advection
+    /// moves mass with its pairs, and its energy advection gives the vapour their enthalpy.
+    pub(crate) fn save(&self, w: &mut crate::io::checkpoint::CheckpointWriter) {
+        let snap = self.snapshot();
+        let cells: Vec<u64> = snap.cells.iter().map(|c| c.0 as u64).collect();
+        let regions: Vec<u64> = snap.cells.iter().map(|c| c.1 as u64).collect();
+        let rates: Vec<f64> = snap.cells.iter().flat_map(|c| c.2.into_iter().chain(c.3)).collect();
+        w.u64s("evaporation.cells", &cells);
+        w.u64s("evaporation.regions", &regions);
+        w.f64s("evaporation.rates", &rates);
+        let ib: Vec<u64> = snap.inner_boundary.iter().map(|b| b.0 as u64).collect();
+        let ib_values: Vec<f64> = snap.inner_boundary.iter().flat_map(|b| b.1.into_iter().chain([b.2])).collect();
+        w.u64s("evaporation.inner_boundary", &ib);
+        w.f64s("evaporation.inner_boundary_values", &ib_values);
+        let pair_cells: Vec<u64> = snap.pairs.iter().flat_map(|p| [p.0 as u64, p.1 as u64]).collect();
+        let pair_rates: Vec<f64> = snap.pairs.iter().map(|p| p.2).collect();
+        w.u64s("evaporation.pair_cells", &pair_cells);
+        w.f64s("evaporation.pair_rates", &pair_rates);
+        let r = &snap.report;
+        w.u64s(
+            "evaporation.report_cells",
+            &[r.vaporized_cells, r.inner_boundary_cells, r.generated_vapor_cells, r.unmapped_cells].map(|n| n as u64),
+        );
+        w.f64("evaporation.report_rate", r.rate);
+    }
+
+    /// Reads back what [`Evaporation::save`] wrote (every cell index checked against the grid).
+    pub(crate) fn load(&mut self, c: &crate::io::checkpoint::Checkpoint) -> Result<(), crate::io::checkpoint::CheckpointError> {
+        use crate::io::checkpoint::CheckpointError;
+        let len = self.grid.len();
+        let index = |name: &str, v: u64| -> Result<usize, CheckpointError> {
+            usize::try_from(v)
+                .ok()
+                .filter(|&i| i < len)
+                .ok_or_else(|| CheckpointError::Invalid { name: name.into(), what: format!("cell {v} is outside the grid ({len} cells)") })
+        };
+        let cells = c.u64s("evaporation.cells")?;
+        let regions = c.u64s("evaporation.regions")?;
+        let rates = c.f64s_of("evaporation.rates", 7 * cells.len())?;
+        if regions.len() != cells.len() {
+            return Err(CheckpointError::WrongLength { name: "evaporation.regions".into(), expected: cells.len(), found: regions.len() });
+        }
+        let mut snap = EvaporationSnapshot {
+            cells: Vec::with_capacity(cells.len()),
+            inner_boundary: Vec::new(),
+            pairs: Vec::new(),
+            report: Default::default(),
+        };
+        for (q, (&cell, &region)) in cells.iter().zip(regions).enumerate() {
+            let region = u8::try_from(region).ok().filter(|&r| matches!(r, 0 | 3 | 4 | 5)).ok_or_else(|| CheckpointError::Invalid {
+                name: "evaporation.regions".into(),
+                what: format!("{region} is not a region"),
+            })?;
+            let v = &rates[7 * q..7 * q + 7];
+            snap.cells.push((index("evaporation.cells", cell)?, region, [v[0], v[1], v[2], v[3]], [v[4], v[5], v[6]]));
+        }
+        let ib = c.u64s("evaporation.inner_boundary")?;
+        let ib_values = c.f64s_of("evaporation.inner_boundary_values", 4 * ib.len())?;
+        for (q, &cell) in ib.iter().enumerate() {
+            let v = &ib_values[4 * q..4 * q + 4];
+            snap.inner_boundary.push((index("evaporation.inner_boundary", cell)?, [v[0], v[1], v[2]], v[3]));
+        }
+        let pair_rates = c.f64s("evaporation.pair_rates")?;
+        let pair_cells = c.u64s("evaporation.pair_cells")?;
+        if pair_cells.len() != 2 * pair_rates.len() {
+            return Err(CheckpointError::WrongLength {
+                name: "evaporation.pair_cells".into(),
+                expected: 2 * pair_rates.len(),
+                found: pair_cells.len(),
+            });
+        }
+        for (q, &rate) in pair_rates.iter().enumerate() {
+            snap.pairs.push((
+                index("evaporation.pair_cells", pair_cells[2 * q])?,
+                index("evaporation.pair_cells", pair_cells[2 * q + 1])?,
+                rate,
+            ));
+        }
+        let counts = c.u64s("evaporation.report_cells")?;
+        if counts.len() != 4 {
+            return Err(CheckpointError::WrongLength { name: "evaporation.report_cells".into(), expected: 4, found: counts.len() });
+        }
+        let n = |v: u64| v as usize;
+        snap.report = EvaporationReport {
+            vaporized_cells: n(counts[0]),
+            inner_boundary_cells: n(counts[1]),
+            generated_vapor_cells: n(counts[2]),
+            unmapped_cells: n(counts[3]),
+            rate: c.f64("evaporation.report_rate")?,
+        };
+        self.restore(&snap);
+        Ok(())
+    }
+
     /// Resets the cells the last update wrote (regions, rates, forces, inner boundary).
     fn clear(&mut self) {
         for &c in &self.touched {

@@ -27,6 +27,7 @@ pub mod io;
 pub mod laser;
 pub mod linalg;
 pub mod materials;
+pub mod restart;
 pub mod run;
 pub mod simulation;
 pub mod state;

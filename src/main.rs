@@ -34,6 +34,11 @@ enum Command {
         /// No progress output.
         #[arg(long, short)]
         quiet: bool,
+        /// Continue the run in the output folder from its checkpoint.bin (CASE may then be
+        /// left out: the checkpoint's own case is used; given, it may change only time.end,
+        /// the step controls, [output] and [solver]).
+        #[arg(long, conflicts_with = "overwrite")]
+        resume: bool,
     },
     /// Validate a case and print it resolved, with units, cell count, memory and steps.
     Check {
@@ -185,20 +190,41 @@ fn load(path: &std::path::Path) -> Result<Setup, String> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { case, out, threads, overwrite, quiet } => {
+        Command::Run { case, out, threads, overwrite, quiet, resume } => {
             if let Err(e) = set_threads(threads) {
                 eprintln!("error: {e}");
                 return ExitCode::from(2);
             }
-            let (setup, stem) = match &case {
-                Some(p) => match load(p) {
+            let (setup, stem) = match (&case, &out) {
+                (Some(p), _) => match load(p) {
                     Ok(s) => (s, p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "case".into())),
                     Err(e) => {
                         eprintln!("error: {e}");
                         return ExitCode::from(2);
                     }
                 },
-                None => match case::load_str(case::demo::DEMO_CASE, "built-in demo case") {
+                // resuming without a case file: the checkpoint's resolved case
+                (None, Some(dir)) if resume => {
+                    let text = match keyhole::run::checkpoint_case(dir) {
+                        Ok(t) => t,
+                        Err(e) => {
+                            eprintln!("error: {e}");
+                            return ExitCode::from(2);
+                        }
+                    };
+                    match case::load_str(&text, "the checkpoint's case") {
+                        Ok(s) => (s, "case".to_string()),
+                        Err(e) => {
+                            eprintln!("error: {e}");
+                            return ExitCode::from(2);
+                        }
+                    }
+                }
+                (None, None) if resume => {
+                    eprintln!("error: --resume needs the output folder (--out DIR) of the run to continue");
+                    return ExitCode::from(2);
+                }
+                (None, _) => match case::load_str(case::demo::DEMO_CASE, "built-in demo case") {
                     Ok(s) => (s, "demo".to_string()),
                     Err(e) => {
                         eprintln!("error: the built-in demo case is invalid: {e}");
@@ -224,7 +250,7 @@ fn main() -> ExitCode {
                     out.display()
                 );
             }
-            match run(setup, &RunOptions { out: out.clone(), overwrite, progress: !quiet }) {
+            match run(setup, &RunOptions { out: out.clone(), overwrite, progress: !quiet, resume }) {
                 Ok(s) => {
                     if !quiet {
                         let thermal = thermal_run;

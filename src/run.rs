@@ -1,9 +1,11 @@
 //! The run loop: outputs at their times, progress, sanity checks, summary and plots.
 
 use crate::case::Setup;
+use crate::io::checkpoint::{Checkpoint, CheckpointError, CheckpointWriter};
 use crate::io::plots::{self, Panel, Slice};
 use crate::io::vtk::{self, CellArray, Collection, PointArray, Width};
 use crate::io::{Metrics, MetricsCsv};
+use crate::restart::{case_differences, ResumeError};
 use crate::simulation::{DriveError, SimError, Simulation};
 use serde::Serialize;
 use std::io::IsTerminal;
@@ -19,6 +21,8 @@ pub struct RunOptions {
     pub overwrite: bool,
     /// Print progress (a bar on a terminal, log lines otherwise).
     pub progress: bool,
+    /// Continue the run in `out` from its `checkpoint.bin` instead of starting at t = 0.
+    pub resume: bool,
 }
 
 /// Why a run stopped early.
@@ -32,13 +36,15 @@ pub enum RunError {
     Plot { path: PathBuf, message: String },
     #[error("simulation stopped: {0} (the last good fields were written to {1})")]
     Sim(SimError, PathBuf),
+    #[error("cannot resume from {path}: {source}")]
+    Resume { path: PathBuf, source: ResumeError },
 }
 
 impl RunError {
     /// Process exit code (DESIGN.md §3): 2 bad input or usage, 1 simulation failure.
     pub fn exit_code(&self) -> i32 {
         match self {
-            RunError::OutputNotEmpty(_) => 2,
+            RunError::OutputNotEmpty(_) | RunError::Resume { .. } => 2,
             _ => 1,
         }
     }
@@ -153,8 +159,74 @@ pub struct PowderSummary {
 }
 
 /// Files keyhole writes into an output folder (removed first under `--overwrite`).
-const OUTPUTS: [&str; 9] =
-    ["case.resolved.toml", "fields.pvd", "fields", "metrics.csv", "summary.json", "plots", "particles.pvd", "particles", "particles.csv"];
+const OUTPUTS: [&str; 12] = [
+    "case.resolved.toml",
+    "fields.pvd",
+    "fields",
+    "metrics.csv",
+    "summary.json",
+    "plots",
+    "particles.pvd",
+    "particles",
+    "particles.csv",
+    "rays",
+    CHECKPOINT,
+    "checkpoint.bin.partial",
+];
+
+/// The checkpoint's file name in the output folder.
+pub const CHECKPOINT: &str = "checkpoint.bin";
+
+/// The resolved case (TOML) a run writes to `case.resolved.toml` and its checkpoints.
+fn resolved_case(setup: &Setup) -> String {
+    toml::to_string_pretty(&setup.case).unwrap_or_default()
+}
+
+/// The resolved case of the checkpoint in output folder `out` (to resume without naming
+/// the case file again).
+pub fn checkpoint_case(out: &Path) -> Result<String, RunError> {
+    let path = out.join(CHECKPOINT);
+    let c = read_checkpoint(&path)?;
+    c.text("case.resolved").map(str::to_string).map_err(|e| RunError::Resume { path, source: e.into() })
+}
+
+fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
+    if !path.exists() {
+        let source = ResumeError::Checkpoint(CheckpointError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                "no checkpoint there (was the run started with output.checkpoint = false, or in another --out?)",
+            ),
+        });
+        return Err(RunError::Resume { path: path.to_path_buf(), source });
+    }
+    Checkpoint::read(path).map_err(|e| RunError::Resume { path: path.to_path_buf(), source: e.into() })
+}
+
+/// The checkpoint of `out` that `setup` may continue: same case up to the numerical and
+/// output controls, not yet at its end, no grains.
+fn checkpoint_to_resume(setup: &Setup, out: &Path) -> Result<Checkpoint, RunError> {
+    let path = out.join(CHECKPOINT);
+    let fail = |source: ResumeError| RunError::Resume { path: path.clone(), source };
+    if setup.powder.is_some() {
+        return Err(fail(ResumeError::Unsupported(
+            "checkpoints do not hold the grains of a [powder] case yet, so such a run cannot be resumed",
+        )));
+    }
+    let c = read_checkpoint(&path)?;
+    let saved = c.text("case.resolved").map_err(|e| fail(e.into()))?;
+    let differences = case_differences(saved, &resolved_case(setup)).map_err(fail)?;
+    if !differences.is_empty() {
+        return Err(fail(ResumeError::CaseChanged(differences)));
+    }
+    let time = c.f64("clock.time").map_err(|e| fail(e.into()))?;
+    let end = setup.case.time.end;
+    if time >= end * (1.0 - 1e-12) {
+        return Err(fail(ResumeError::AlreadyFinished { time, end }));
+    }
+    Ok(c)
+}
 
 /// Creates the output folder, refusing a non-empty one unless `overwrite`.
 pub fn prepare_output(out: &Path, overwrite: bool) -> Result<(), RunError> {
@@ -187,8 +259,13 @@ struct Sections {
 /// Runs a validated case to its end, writing every output.
 pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
     let out = opts.out.clone();
-    prepare_output(&out, opts.overwrite)?;
-    let resolved = toml::to_string_pretty(&setup.case).unwrap_or_default();
+    let checkpoint = if opts.resume {
+        Some(checkpoint_to_resume(&setup, &out)?)
+    } else {
+        prepare_output(&out, opts.overwrite)?;
+        None
+    };
+    let resolved = resolved_case(&setup);
     let header = format!(
         "# Resolved by keyhole {}: every value this run used, defaults filled in (SI units).\n# Re-run with: keyhole run case.resolved.toml\n\n",
         env!("CARGO_PKG_VERSION")
@@ -233,6 +310,12 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
             sim.setup.warnings.push(format!("{} grains of the powder found no room when inserted", d.bed.not_placed));
         }
     }
+    if let (true, Some(why)) = (sim.setup.case.output.checkpoint, sim.checkpoint_unsupported()) {
+        sim.setup.warnings.push(format!("no checkpoint is written: {why}"));
+        if opts.progress {
+            eprintln!("warning: no checkpoint is written: {why}");
+        }
+    }
     // fields only when a field is solved
     let fields = sim.setup.case.output.fields && sim.solves_fields();
     let grains = sim.dem.is_some();
@@ -244,24 +327,51 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         let d = out.join("fields");
         std::fs::create_dir_all(&d).map_err(io_err(&d))?;
     }
-    let mut pvd = Collection::new(out.join("fields.pvd"));
-    let mut ppvd = Collection::new(out.join("particles.pvd"));
     if grains {
         let d = out.join("particles");
         std::fs::create_dir_all(&d).map_err(io_err(&d))?;
     }
     let p = out.join("metrics.csv");
-    let mut csv = MetricsCsv::create(&p).map_err(io_err(&p))?;
-    let mut rows: Vec<Metrics> = Vec::new();
-    let mut sections: Vec<Sections> = Vec::new();
+    let csv = MetricsCsv::create(&p).map_err(io_err(&p))?;
+    let mut outputs = Outputs {
+        out: out.clone(),
+        fields,
+        width,
+        pvd: Collection::new(out.join("fields.pvd")),
+        ppvd: Collection::new(out.join("particles.pvd")),
+        csv,
+        rows: Vec::new(),
+        sections: Vec::new(),
+        logged_limits: sim.totals.step_limits,
+        log: false,
+        checkpoints: sim.setup.case.output.checkpoint && sim.checkpoint_unsupported().is_none(),
+        last_checkpoint: Instant::now(),
+        wall_before: 0.0,
+        wall,
+        case: resolved.clone(),
+    };
+    if let Some(c) = &checkpoint {
+        let path = out.join(CHECKPOINT);
+        sim.load_state(c).map_err(|e| RunError::Resume { path: path.clone(), source: e.into() })?;
+        outputs.resume(c, &sim).map_err(|e| match e {
+            ResumeFailure::Checkpoint(e) => RunError::Resume { path: path.clone(), source: e.into() },
+            ResumeFailure::Run(e) => e,
+        })?;
+        if opts.progress {
+            eprintln!(
+                "resuming from {} at t = {:.3} µs (step {}, output {}), {:.1} s of wall time before",
+                path.display(),
+                sim.state.time * 1e6,
+                sim.state.step,
+                outputs.rows.len() - 1,
+                outputs.wall_before
+            );
+        }
+    }
     let mut progress = Progress::new(opts.progress, sim.end_time());
-
-    let log = opts.progress && !progress.is_bar();
-    let mut logged_limits = sim.totals.step_limits;
-    let result = sim.drive(
-        |sim| emit(sim, &out, fields, width, &mut pvd, &mut ppvd, &mut csv, &mut rows, &mut sections, &mut logged_limits, log),
-        |sim| progress.update(sim),
-    );
+    outputs.log = opts.progress && !progress.is_bar();
+    let result = sim.drive_from(checkpoint.is_some(), |sim| outputs.emit(sim), |sim| progress.update(sim));
+    let Outputs { pvd, rows, sections, wall_before, .. } = outputs;
     match result {
         Ok(()) => {}
         Err(DriveError::Output(e)) => {
@@ -290,7 +400,7 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         write_plots(&sim, &out, &rows, &sections)?;
     }
     sim.timers.add("plots", clock);
-    let wall_seconds = wall.elapsed().as_secs_f64();
+    let wall_seconds = wall_before + wall.elapsed().as_secs_f64();
     let total_stage: f64 = sim.timers.stages.iter().map(|s| s.1.as_secs_f64()).sum();
     let mut stages: Vec<StageTime> = sim
         .timers
@@ -479,88 +589,238 @@ pub fn write_particles_csv(p: &crate::dem::Particles, path: &Path) -> std::io::R
     w.flush()
 }
 
-/// Writes one output: metrics row, fields frame, grains frame, plot sections.
-#[allow(clippy::too_many_arguments)]
-fn emit(
-    sim: &mut Simulation,
-    out: &Path,
+/// What the run loop writes at output times, and what it keeps for the summary and plots.
+struct Outputs {
+    out: PathBuf,
+    /// Whether fields are written.
     fields: bool,
     width: Width,
-    pvd: &mut Collection,
-    ppvd: &mut Collection,
-    csv: &mut MetricsCsv,
-    rows: &mut Vec<Metrics>,
-    sections: &mut Vec<Sections>,
-    logged_limits: &mut crate::simulation::StepLimitCounts,
+    pvd: Collection,
+    ppvd: Collection,
+    csv: MetricsCsv,
+    /// The metrics of every output so far.
+    rows: Vec<Metrics>,
+    /// The sections of every output so far (plots).
+    sections: Vec<Sections>,
+    /// The step limits at the last log line.
+    logged_limits: crate::simulation::StepLimitCounts,
+    /// Log a line per output.
     log: bool,
-) -> Result<(), RunError> {
-    let clock = Instant::now();
-    let m = sim.metrics();
-    let p = out.join("metrics.csv");
-    csv.push(&m).map_err(io_err(&p))?;
-    if fields {
-        let name = format!("fields/fields_{:04}.vti", pvd.len());
-        let path = out.join(&name);
-        write_fields(sim, &path, width).map_err(io_err(&path))?;
-        let pp = out.join("fields.pvd");
-        pvd.add(m.time_s, &name).map_err(io_err(&pp))?;
+    /// Whether checkpoints are written.
+    checkpoints: bool,
+    last_checkpoint: Instant,
+    /// Wall time of the run before this process (earlier legs of a resumed run), s.
+    wall_before: f64,
+    /// Start of this process's part of the run.
+    wall: Instant,
+    /// The resolved case, for the checkpoints.
+    case: String,
+}
+
+/// Why the outputs of a checkpoint could not be taken up.
+enum ResumeFailure {
+    Checkpoint(CheckpointError),
+    Run(RunError),
+}
+
+impl From<CheckpointError> for ResumeFailure {
+    fn from(e: CheckpointError) -> Self {
+        ResumeFailure::Checkpoint(e)
     }
-    if let Some(d) = &sim.dem {
-        let name = format!("particles/particles_{:04}.vtp", ppvd.len());
-        let path = out.join(&name);
-        write_particles(&d.engine.particles, &path).map_err(io_err(&path))?;
-        let pp = out.join("particles.pvd");
-        ppvd.add(m.time_s, &name).map_err(io_err(&pp))?;
-    }
-    if sim.setup.case.output.rays {
-        if let Some(segments) = sim.ray_segments() {
-            let name = format!("rays/rays_{:04}.vtp", rows.len());
+}
+
+impl Outputs {
+    /// Writes one output: metrics row, fields frame, grains frame, rays, plot sections, and
+    /// a checkpoint when one is due (`output.checkpoint_interval` of wall time since the
+    /// last, or the end of the run).
+    fn emit(&mut self, sim: &mut Simulation) -> Result<(), RunError> {
+        let clock = Instant::now();
+        let out = self.out.clone();
+        let m = sim.metrics();
+        let p = out.join("metrics.csv");
+        self.csv.push(&m).map_err(io_err(&p))?;
+        if self.fields {
+            let name = format!("fields/fields_{:04}.vti", self.pvd.len());
             let path = out.join(&name);
-            std::fs::create_dir_all(out.join("rays")).map_err(io_err(&path))?;
-            let ends: Vec<([f64; 3], [f64; 3])> = segments.iter().map(|s| (s.from, s.to)).collect();
-            let power: Vec<f64> = segments.iter().map(|s| s.power).collect();
-            vtk::write_lines_vtp(&path, &ends, "power_W", &power).map_err(io_err(&path))?;
+            write_fields(sim, &path, self.width).map_err(io_err(&path))?;
+            let pp = out.join("fields.pvd");
+            self.pvd.add(m.time_s, &name).map_err(io_err(&pp))?;
+        }
+        if let Some(d) = &sim.dem {
+            let name = format!("particles/particles_{:04}.vtp", self.ppvd.len());
+            let path = out.join(&name);
+            write_particles(&d.engine.particles, &path).map_err(io_err(&path))?;
+            let pp = out.join("particles.pvd");
+            self.ppvd.add(m.time_s, &name).map_err(io_err(&pp))?;
+        }
+        if sim.setup.case.output.rays {
+            if let Some(segments) = sim.ray_segments() {
+                let name = format!("rays/rays_{:04}.vtp", self.rows.len());
+                let path = out.join(&name);
+                std::fs::create_dir_all(out.join("rays")).map_err(io_err(&path))?;
+                let ends: Vec<([f64; 3], [f64; 3])> = segments.iter().map(|s| (s.from, s.to)).collect();
+                let power: Vec<f64> = segments.iter().map(|s| s.power).collect();
+                vtk::write_lines_vtp(&path, &ends, "power_W", &power).map_err(io_err(&path))?;
+            }
+        }
+        if sim.setup.case.physics.thermal {
+            self.sections.push(take_sections(sim));
+        }
+        if self.log {
+            self.log_line(sim, &m);
+        }
+        self.rows.push(m);
+        sim.timers.add("output", clock);
+        let o = &sim.setup.case.output;
+        if self.checkpoints && (sim.finished() || self.last_checkpoint.elapsed().as_secs_f64() >= o.checkpoint_interval) {
+            let clock = Instant::now();
+            let path = out.join(CHECKPOINT);
+            self.checkpoint(sim).write(&path).map_err(io_err(&path))?;
+            self.last_checkpoint = Instant::now();
+            sim.timers.add("checkpoint", clock);
+        }
+        Ok(())
+    }
+
+    /// The checkpoint of the run at this output: the simulation's state, the resolved case,
+    /// the outputs so far (metrics rows, plot sections) and the wall time spent.
+    fn checkpoint(&self, sim: &Simulation) -> CheckpointWriter {
+        let mut w = CheckpointWriter::new();
+        w.text("case.resolved", &self.case);
+        w.text("keyhole_version", env!("CARGO_PKG_VERSION"));
+        sim.save_state(&mut w);
+        let rows: Vec<f64> = self.rows.iter().flat_map(|r| r.values()).collect();
+        w.f64s("run.metrics", &rows);
+        w.f64("run.wall_seconds", self.wall_before + self.wall.elapsed().as_secs_f64());
+        w.u64("run.frames", self.pvd.len() as u64);
+        let times: Vec<f64> = self.sections.iter().map(|s| s.time).collect();
+        w.f64s("run.sections.time", &times);
+        for (name, pick) in SECTION_PARTS {
+            let v: Vec<f64> = self.sections.iter().flat_map(|s| pick(s).values.iter().copied()).collect();
+            w.f64s(&format!("run.sections.{name}"), &v);
+        }
+        w
+    }
+
+    /// Takes up the outputs of checkpoint `c` (whose state `sim` now holds): the metrics
+    /// rows and plot sections up to its time; `metrics.csv` and `fields.pvd` are rewritten
+    /// with them, and the frames a stopped run wrote after the checkpoint are removed.
+    fn resume(&mut self, c: &Checkpoint, sim: &Simulation) -> Result<(), ResumeFailure> {
+        let values = c.f64s("run.metrics")?;
+        if values.is_empty() || values.len() % 26 != 0 {
+            return Err(CheckpointError::Invalid {
+                name: "run.metrics".into(),
+                what: format!("{} values is not a whole number of rows", values.len()),
+            }
+            .into());
+        }
+        self.rows = values.chunks_exact(26).map(|v| Metrics::from_values(v.try_into().expect("26 values"))).collect();
+        self.wall_before = c.f64("run.wall_seconds")?;
+        let csv_path = self.out.join("metrics.csv");
+        for r in &self.rows {
+            self.csv.push(r).map_err(|e| ResumeFailure::Run(io_err(&csv_path)(e)))?;
+        }
+        // the sections: xz are nx × nz, yz ny × nz
+        let times = c.f64s("run.sections.time")?;
+        let g = &sim.setup.grid;
+        let (n, b) = (g.n, g.bounds());
+        let mut parts = Vec::new();
+        for (name, _) in SECTION_PARTS {
+            let per = if name.starts_with("xz") { n[0] * n[2] } else { n[1] * n[2] };
+            parts.push((c.f64s_of(&format!("run.sections.{name}"), per * times.len())?, per));
+        }
+        self.sections = times
+            .iter()
+            .enumerate()
+            .map(|(q, &time)| {
+                let slice = |p: usize, axis: usize| {
+                    let (v, per) = parts[p];
+                    Slice { nx: n[axis], ny: n[2], x_range: b[axis], y_range: b[2], values: v[q * per..(q + 1) * per].to_vec() }
+                };
+                Sections { time, xz_t: slice(0, 0), xz_a: slice(1, 0), yz_t: slice(2, 1), yz_a: slice(3, 1) }
+            })
+            .collect();
+        let frames = c.u64("run.frames")? as usize;
+        if self.fields {
+            if frames != self.rows.len() {
+                return Err(CheckpointError::Invalid {
+                    name: "run.frames".into(),
+                    what: format!("{frames} field frames for {} outputs", self.rows.len()),
+                }
+                .into());
+            }
+            let list = self.rows.iter().enumerate().map(|(i, r)| (r.time_s, format!("fields/fields_{i:04}.vti"))).collect();
+            self.pvd = Collection::with_frames(self.out.join("fields.pvd"), list);
+            let pp = self.out.join("fields.pvd");
+            self.pvd.write().map_err(|e| ResumeFailure::Run(io_err(&pp)(e)))?;
+        }
+        for (dir, prefix) in [("fields", "fields_"), ("rays", "rays_")] {
+            remove_frames_from(&self.out.join(dir), prefix, self.rows.len())
+                .map_err(|e| ResumeFailure::Run(io_err(&self.out.join(dir))(e)))?;
+        }
+        self.logged_limits = sim.totals.step_limits;
+        Ok(())
+    }
+
+    /// One log line of the output just taken.
+    fn log_line(&mut self, sim: &Simulation, m: &Metrics) {
+        if !sim.solves_fields() {
+            eprintln!(
+                "t = {:9.3} µs  step {:6}  grains {:6}  removed {:4}  kinetic energy {:.3e} J  max speed {:.3e} m/s",
+                m.time_s * 1e6,
+                m.step,
+                m.particles,
+                m.particles_removed,
+                m.particle_kinetic_energy_j,
+                m.particle_max_speed_m_s
+            );
+        } else if !sim.setup.case.physics.thermal {
+            // flows run for milliseconds to seconds: time in s
+            eprintln!(
+                "t = {:.5e} s  step {:6}  dt {:.2e} s  max |u| {:.3e} m/s  metal volume error {:+.1e}",
+                m.time_s, m.step, m.dt_s, m.max_velocity_m_s, m.mass_error_metal
+            );
+        } else {
+            // what set most of the steps since the last output (the step just taken usually
+            // lands on this output time, so its own limit says little)
+            let limits = sim.totals.step_limits;
+            let set_by = limits
+                .dominant_since(&self.logged_limits)
+                .map_or(String::new(), |(name, share)| format!("  steps by {name} {:.0} %", 100.0 * share));
+            self.logged_limits = limits;
+            eprintln!(
+                "t = {:9.3} µs  step {:6}  dt {:.2e} s  Tmax {:7.1} K  melt depth {:6.1} µm  width {:6.1} µm  energy error {:+.1e}{set_by}",
+                m.time_s * 1e6,
+                m.step,
+                m.dt_s,
+                m.peak_temperature_k,
+                m.melt_depth_m * 1e6,
+                m.melt_width_m * 1e6,
+                m.energy_error
+            );
         }
     }
-    if sim.setup.case.physics.thermal {
-        sections.push(take_sections(sim));
+}
+
+/// The four slices of a [`Sections`], by record name.
+const SECTION_PARTS: [(&str, fn(&Sections) -> &Slice); 4] =
+    [("xz_t", |s| &s.xz_t), ("xz_a", |s| &s.xz_a), ("yz_t", |s| &s.yz_t), ("yz_a", |s| &s.yz_a)];
+
+/// Removes the numbered frames `PREFIXNNNN.*` of `dir` with NNNN ≥ `from` (frames a stopped
+/// run wrote after the checkpoint it is resumed from).
+fn remove_frames_from(dir: &Path, prefix: &str, from: usize) -> std::io::Result<()> {
+    if !dir.is_dir() {
+        return Ok(());
     }
-    if log && !sim.solves_fields() {
-        eprintln!(
-            "t = {:9.3} µs  step {:6}  grains {:6}  removed {:4}  kinetic energy {:.3e} J  max speed {:.3e} m/s",
-            m.time_s * 1e6,
-            m.step,
-            m.particles,
-            m.particles_removed,
-            m.particle_kinetic_energy_j,
-            m.particle_max_speed_m_s
-        );
-    } else if log && !sim.setup.case.physics.thermal {
-        // flows run for milliseconds to seconds: time in s
-        eprintln!(
-            "t = {:.5e} s  step {:6}  dt {:.2e} s  max |u| {:.3e} m/s  metal volume error {:+.1e}",
-            m.time_s, m.step, m.dt_s, m.max_velocity_m_s, m.mass_error_metal
-        );
-    } else if log {
-        // what set most of the steps since the last output (the step just taken usually
-        // lands on this output time, so its own limit says little)
-        let limits = sim.totals.step_limits;
-        let set_by =
-            limits.dominant_since(logged_limits).map_or(String::new(), |(name, share)| format!("  steps by {name} {:.0} %", 100.0 * share));
-        *logged_limits = limits;
-        eprintln!(
-            "t = {:9.3} µs  step {:6}  dt {:.2e} s  Tmax {:7.1} K  melt depth {:6.1} µm  width {:6.1} µm  energy error {:+.1e}{set_by}",
-            m.time_s * 1e6,
-            m.step,
-            m.dt_s,
-            m.peak_temperature_k,
-            m.melt_depth_m * 1e6,
-            m.melt_width_m * 1e6,
-            m.energy_error
-        );
+    for entry in std::fs::read_dir(dir)? {
+        let path = entry?.path();
+        let Some(name) = path.file_name().and_then(|n| n.to_str()) else { continue };
+        let Some(rest) = name.strip_prefix(prefix) else { continue };
+        let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
+        if digits.len() == 4 && digits.parse::<usize>().is_ok_and(|i| i >= from) {
+            std::fs::remove_file(&path)?;
+        }
     }
-    rows.push(m);
-    sim.timers.add("output", clock);
     Ok(())
 }
 

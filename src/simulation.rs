@@ -403,6 +403,9 @@ pub struct Simulation {
     /// The moving fields at the start of the step (phases, velocity, pressure, fluxes), kept
     /// when the phases move so that a failed step can be undone.
     pub(crate) moving_before: Option<MovingFields>,
+    /// The output time of the last output (the target the clock landed on), s: a resumed
+    /// run takes its next output time from it.
+    pub last_output: f64,
     /// The grains (DEM), when the case has `[powder]`.
     pub dem: Option<DemState>,
     /// Evaporation (Eqs. 2–6, 19), when `physics.evaporation` is on.
@@ -541,6 +544,7 @@ impl Simulation {
             prescribed,
             courant_rate,
             volumes0,
+            last_output: 0.0,
             dem,
             t_before: g.zeros(),
             e_before: g.zeros(),
@@ -730,14 +734,29 @@ impl Simulation {
     /// the last good step before returning.
     pub fn drive<E>(
         &mut self,
+        on_output: impl FnMut(&mut Simulation) -> Result<(), E>,
+        on_step: impl FnMut(&Simulation),
+    ) -> Result<(), DriveError<E>> {
+        self.drive_from(false, on_output, on_step)
+    }
+
+    /// As [`Simulation::drive`]; `resumed`: the state is a checkpoint's, written at the
+    /// output time `last_output`, so the outputs go on from the next one (the first is not
+    /// repeated) along the same sequence of output times as the uninterrupted run.
+    pub fn drive_from<E>(
+        &mut self,
+        resumed: bool,
         mut on_output: impl FnMut(&mut Simulation) -> Result<(), E>,
         mut on_step: impl FnMut(&Simulation),
     ) -> Result<(), DriveError<E>> {
         let every = self.setup.output_every;
         let end = self.end_time();
-        let mut next_output = every.min(end);
+        let mut next_output = if resumed { (self.last_output + every).min(end) } else { every.min(end) };
         let mut last_output = self.state.time;
-        on_output(self).map_err(DriveError::Output)?;
+        if !resumed {
+            self.last_output = self.state.time;
+            on_output(self).map_err(DriveError::Output)?;
+        }
         while !self.finished() {
             let (dt, limit) = self.next_limited_dt(next_output);
             self.totals.step_limits.add(limit);
@@ -754,12 +773,14 @@ impl Simulation {
             if self.state.time >= next_output * (1.0 - 1e-12) {
                 self.state.time = self.state.time.max(next_output);
                 last_output = self.state.time;
+                self.last_output = next_output;
                 on_output(self).map_err(DriveError::Output)?;
                 next_output = (next_output + every).min(end);
             }
             on_step(self);
         }
         if last_output < self.state.time {
+            self.last_output = self.state.time;
             on_output(self).map_err(DriveError::Output)?;
         }
         Ok(())

@@ -189,7 +189,8 @@ pub fn sweep(base_path: &Path, opts: &SweepOptions) -> Result<Vec<SweepPoint>, S
                     // files the case names resolve against the base case's folder
                     let outcome = crate::case::load_str_in(text, name, &base_dir).map_err(|e| e.to_string()).and_then(|setup| {
                         // a folder without summary.json is an unfinished run: start it again
-                        run(setup, &RunOptions { out: folder.clone(), overwrite: true, progress: false }).map_err(|e| e.to_string())
+                        run(setup, &RunOptions { out: folder.clone(), overwrite: true, progress: false, resume: false })
+                            .map_err(|e| e.to_string())
                     });
                     match outcome {
                         Ok(_) => "ok".to_string(),

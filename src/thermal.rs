@@ -1001,6 +1001,27 @@ impl ThermalSolver {
         self.pending = false;
     }
 
+    /// Writes what the solver carries from one step to the next (the first residual of the
+    /// run, the last two accepted steps' start temperatures and sizes) into a checkpoint.
+    pub(crate) fn save_memory(&self, w: &mut crate::io::checkpoint::CheckpointWriter) {
+        let opt = |v: Option<f64>| v.unwrap_or(f64::NAN);
+        w.f64s(
+            "thermal.memory",
+            &[opt(self.first_residual), opt(self.previous), opt(self.previous2), if self.pending { 1.0 } else { 0.0 }],
+        );
+        w.f64s("thermal.t_prev", &self.t_prev);
+        w.f64s("thermal.t_prev2", &self.t_prev2);
+    }
+
+    /// Reads back what [`ThermalSolver::save_memory`] wrote.
+    pub(crate) fn load_memory(&mut self, c: &crate::io::checkpoint::Checkpoint) -> Result<(), crate::io::checkpoint::CheckpointError> {
+        let m = c.f64s_of("thermal.memory", 4)?;
+        let opt = |v: f64| (!v.is_nan()).then_some(v);
+        (self.first_residual, self.previous, self.previous2, self.pending) = (opt(m[0]), opt(m[1]), opt(m[2]), m[3] != 0.0);
+        c.fill("thermal.t_prev", &mut self.t_prev)?;
+        c.fill("thermal.t_prev2", &mut self.t_prev2)
+    }
+
     /// Records the step of `dt` (s) whose energy solve converged: its start temperature
     /// becomes the history of the next first guess.
     fn accept_step(&mut self, dt: f64) {

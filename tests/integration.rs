@@ -906,3 +906,119 @@ fn bench_raytrace_prints_rays_per_second_and_refuses_bad_sizes() {
     assert!(line.contains("cells=64000") && line.contains("rays_per_s=") && line.contains("laser/thermal="), "{line}");
     assert_eq!(keyhole().args(["bench", "raytrace", "--n", "4"]).output().unwrap().status.code(), Some(2));
 }
+
+/// A small 2D keyhole (60 × 1 × 30 cells of 5 µm) with flow, evaporation and ray tracing;
+/// outputs every 2^-19 s so that the output times add up exactly.
+const RESTART_CASE: &str = r#"title = "restart check: a small 2D keyhole"
+[domain]
+size = [300e-6, 5e-6, 150e-6]
+cell = 5e-6
+substrate_top = 110e-6
+[boundaries]
+z_max = "outflow"
+[boundaries.temperature]
+z_min = 300.0
+[time]
+end = 9.5367431640625e-06
+max_dt = 4e-8
+max_gas_courant = 1.0
+output_every = 1.9073486328125e-06
+[laser]
+power = 208.0
+spot_diameter = 95e-6
+absorption = "ray-tracing"
+[[laser.path]]
+from = [100e-6, 2.5e-6]
+to = [250e-6, 2.5e-6]
+speed = 1.2
+[physics]
+flow = true
+evaporation = true
+evaporative_cooling = true
+[output]
+checkpoint_interval = 0.0
+"#;
+
+/// Runs `keyhole run` with these arguments; returns (exit code, stderr).
+fn run_cli(args: &[&std::ffi::OsStr]) -> (i32, String) {
+    let out = keyhole().arg("run").args(args).output().unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+#[test]
+fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
+    use keyhole::io::checkpoint::Checkpoint;
+    let d = scratch("restart");
+    let full_case = write_case(&d, "full.toml", RESTART_CASE);
+    // the same case stopped one output earlier (at 7.63 µs, once evaporation has begun)
+    let short_case = write_case(&d, "short.toml", &RESTART_CASE.replace("end = 9.5367431640625e-06", "end = 7.62939453125e-06"));
+    let (full, split) = (d.join("full"), d.join("split"));
+    let os = |s: &Path| s.as_os_str().to_owned();
+    let q = std::ffi::OsString::from("-q");
+    let (rc, err) = run_cli(&[&os(&full_case), "--out".as_ref(), &os(&full), "--threads".as_ref(), "1".as_ref(), &q]);
+    assert_eq!(rc, 0, "{err}");
+    let (rc, err) = run_cli(&[&os(&short_case), "--out".as_ref(), &os(&split), "--threads".as_ref(), "1".as_ref(), &q]);
+    assert_eq!(rc, 0, "{err}");
+    let short = Checkpoint::read(&split.join("checkpoint.bin")).unwrap();
+    assert!(!short.u64s("evaporation.pair_cells").unwrap().is_empty(), "the checkpoint must be taken while metal evaporates");
+    // a frame a stopped run might have left beyond the checkpoint goes
+    std::fs::copy(split.join("fields/fields_0004.vti"), split.join("fields/fields_0009.vti")).unwrap();
+
+    // resuming the same case is refused: it has ended
+    let (rc, err) = run_cli(&["--out".as_ref(), &os(&split), "--resume".as_ref(), &q]);
+    assert_eq!(rc, 2, "{err}");
+    assert!(err.contains("raise time.end"), "{err}");
+    // so is a case that changes the physics, naming the key and both values
+    let hotter = write_case(&d, "hotter.toml", &RESTART_CASE.replace("power = 208.0", "power = 312.0"));
+    let (rc, err) = run_cli(&[&os(&hotter), "--out".as_ref(), &os(&split), "--resume".as_ref(), &q]);
+    assert_eq!(rc, 2, "{err}");
+    assert!(err.contains("laser.power (208.0 in the checkpoint, 312.0 now)"), "{err}");
+
+    let (rc, err) = run_cli(&[&os(&full_case), "--out".as_ref(), &os(&split), "--threads".as_ref(), "1".as_ref(), "--resume".as_ref()]);
+    assert_eq!(rc, 0, "{err}");
+    assert!(err.contains("resuming from") && err.contains("t = 7.629 µs (step 248"), "{err}");
+    assert!(!split.join("fields/fields_0009.vti").exists());
+
+    // the metrics, every field frame and the state at the end are those of the run that never stopped
+    assert_eq!(std::fs::read_to_string(full.join("metrics.csv")).unwrap(), std::fs::read_to_string(split.join("metrics.csv")).unwrap());
+    assert_eq!(std::fs::read_to_string(full.join("fields.pvd")).unwrap(), std::fs::read_to_string(split.join("fields.pvd")).unwrap());
+    for i in 0..6 {
+        let name = format!("fields/fields_{i:04}.vti");
+        assert!(std::fs::read(full.join(&name)).unwrap() == std::fs::read(split.join(&name)).unwrap(), "{name} differs");
+    }
+    let (a, b) = (Checkpoint::read(&full.join("checkpoint.bin")).unwrap(), Checkpoint::read(&split.join("checkpoint.bin")).unwrap());
+    for name in [
+        "field.temperature",
+        "field.enthalpy",
+        "field.metal",
+        "field.vapor",
+        "field.velocity.z",
+        "field.pressure",
+        "budget",
+        "volumes",
+        "thermal.t_prev2",
+        "evaporation.rates",
+        "run.metrics",
+    ] {
+        let (x, y) = (a.f64s(name).unwrap(), b.f64s(name).unwrap());
+        assert!(x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()), "{name} differs");
+    }
+    assert_eq!(a.u64s("totals").unwrap(), b.u64s("totals").unwrap());
+    assert_eq!(a.u64s("evaporation.pair_cells").unwrap(), b.u64s("evaporation.pair_cells").unwrap());
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(split.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["steps"], 397);
+
+    // a damaged checkpoint is refused, not read
+    let mut bytes = std::fs::read(split.join("checkpoint.bin")).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 1;
+    std::fs::write(split.join("checkpoint.bin"), &bytes).unwrap();
+    let longer = write_case(&d, "longer.toml", &RESTART_CASE.replace("end = 9.5367431640625e-06", "end = 1.2e-05"));
+    let (rc, err) = run_cli(&[&os(&longer), "--out".as_ref(), &os(&split), "--resume".as_ref(), &q]);
+    assert_eq!(rc, 2, "{err}");
+    assert!(err.contains("damaged or truncated"), "{err}");
+    // and without one there is nothing to resume
+    let (rc, err) = run_cli(&[&os(&longer), "--out".as_ref(), &os(&d.join("nothing")), "--resume".as_ref(), &q]);
+    assert_eq!(rc, 2, "{err}");
+    assert!(err.contains("no checkpoint there"), "{err}");
+}

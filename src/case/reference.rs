@@ -116,6 +116,8 @@ pub const KEYS: &[KeyDoc] = &[
     k("output.fields", "", "true", "bool", "Write fields.pvd and fields/*.vti."),
     k("output.plots", "", "true", "bool", "Write plots/*.png at the end."),
     k("output.precision", "", "\"single\"", "\"single\", \"double\"", "Float width of the .vti arrays."),
+    k("output.checkpoint", "", "true", "bool", "Write checkpoint.bin, the state a stopped run resumes from with `keyhole run CASE --out DIR --resume` (the resumed steps are bit-for-bit those of the uninterrupted run). It is replaced, never accumulated: written beside as checkpoint.bin.partial and renamed. Not written for [powder] cases (the grains are not stored yet)."),
+    k("output.checkpoint_interval", "s", "600", ">= 0", "Wall-clock time between checkpoints: one is written at the first output time at least this long after the previous one (0: at every output time), and always at the end of the run, so a finished run can be extended by raising time.end and resuming."),
     k("output.rays", "", "false", "bool", "With laser.absorption = \"ray-tracing\": write the ray segments (incoming and reflected, with their power in W) of the beam at each output time as rays/rays_NNNN.vtp (VTK poly-data lines)."),
     k("solver.thermal_tolerance", "1", "1e-8", "(0, 1)", "Linear energy solves stop at this residual relative to the step's first residual."),
     k("solver.thermal_tolerance_basis", "", "\"step\"", "\"step\", \"run\"", "Reference of thermal_tolerance: each step's first residual, or the first residual of the run (an absolute tolerance, as OpenFOAM's)."),

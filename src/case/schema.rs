@@ -700,11 +700,30 @@ pub struct Output {
     /// (`rays/rays_NNNN.vtp`).
     #[serde(default)]
     pub rays: bool,
+    /// Write `checkpoint.bin` (the state to resume from with `keyhole run --resume`) at
+    /// output times and at the end.
+    #[serde(default = "yes")]
+    pub checkpoint: bool,
+    /// Wall-clock time between checkpoints, s: one is written at the first output time
+    /// this long after the last (0: at every output time), and always at the end.
+    #[serde(default = "default_checkpoint_interval")]
+    pub checkpoint_interval: f64,
+}
+
+fn default_checkpoint_interval() -> f64 {
+    600.0
 }
 
 impl Default for Output {
     fn default() -> Self {
-        Output { fields: true, plots: true, precision: Precision::Single, rays: false }
+        Output {
+            fields: true,
+            plots: true,
+            precision: Precision::Single,
+            rays: false,
+            checkpoint: true,
+            checkpoint_interval: default_checkpoint_interval(),
+        }
     }
 }
 

@@ -338,6 +338,7 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
         cx.range(&["time", "output_every"], output_every, "s", Open(0.0), Unbounded);
     }
     cx.range(&["time", "max_beam_travel"], t.max_beam_travel, "(fraction of the beam radius)", Open(0.0), Closed(1.0));
+    cx.range(&["output", "checkpoint_interval"], case.output.checkpoint_interval, "s (wall clock)", Closed(0.0), Unbounded);
 
     // [laser]
     let absorption = case.laser.as_ref().map(|l| l.absorption);

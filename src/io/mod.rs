@@ -1,5 +1,6 @@
 //! Output files: VTK for ParaView, CSV metrics, JSON summary, PNG plots.
 
+pub mod checkpoint;
 pub mod plots;
 pub mod vtk;
 
@@ -125,6 +126,39 @@ impl Metrics {
             max_vapor_speed_m_s: self.max_vapor_speed_m_s.max(o.max_vapor_speed_m_s),
             evaporated_mass_kg: self.evaporated_mass_kg.max(o.evaporated_mass_kg),
             front_wall_angle_deg: self.front_wall_angle_deg.max(o.front_wall_angle_deg),
+        }
+    }
+
+    /// The row of these values in [`METRIC_COLUMNS`] order (the counts rounded).
+    pub fn from_values(v: &[f64; 26]) -> Metrics {
+        let count = |x: f64| if x > 0.0 { x.round() as u64 } else { 0 };
+        Metrics {
+            time_s: v[0],
+            step: count(v[1]),
+            dt_s: v[2],
+            peak_temperature_k: v[3],
+            melt_depth_m: v[4],
+            melt_width_m: v[5],
+            melt_length_m: v[6],
+            melt_volume_m3: v[7],
+            keyhole_depth_m: v[8],
+            absorbed_power_w: v[9],
+            absorptivity: v[10],
+            energy_error: v[11],
+            max_velocity_m_s: v[12],
+            mass_error_metal: v[13],
+            mass_error_vapor: v[14],
+            particles: count(v[15]),
+            particles_removed: count(v[16]),
+            particle_kinetic_energy_j: v[17],
+            particle_max_speed_m_s: v[18],
+            laser_power_w: v[19],
+            escaped_power_w: v[20],
+            residual_power_w: v[21],
+            max_melt_speed_m_s: v[22],
+            max_vapor_speed_m_s: v[23],
+            evaporated_mass_kg: v[24],
+            front_wall_angle_deg: v[25],
         }
     }
 

@@ -94,6 +94,16 @@ impl Collection {
     /// Adds a frame at `time` (s) whose file is `file` (relative to the .pvd).
     pub fn add(&mut self, time: f64, file: &str) -> io::Result<()> {
         self.frames.push((time, file.to_string()));
+        self.write()
+    }
+
+    /// A collection of these frames (time in s, file relative to the .pvd), not yet written.
+    pub fn with_frames(path: PathBuf, frames: Vec<(f64, String)>) -> Self {
+        Collection { path, frames }
+    }
+
+    /// Writes the .pvd file with the frames added so far.
+    pub fn write(&self) -> io::Result<()> {
         let mut s = String::from(
             "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\" byte_order=\"LittleEndian\">\n  <Collection>\n",
         );
