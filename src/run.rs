@@ -331,6 +331,16 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         let d = out.join("particles");
         std::fs::create_dir_all(&d).map_err(io_err(&d))?;
     }
+    // a resumed run reads the whole checkpoint before it writes anything
+    let resumed = match &checkpoint {
+        Some(c) => {
+            let path = out.join(CHECKPOINT);
+            let fail = |e: CheckpointError| RunError::Resume { path: path.clone(), source: e.into() };
+            sim.load_state(c).map_err(fail)?;
+            Some(ResumedOutputs::read(c, &sim, fields).map_err(fail)?)
+        }
+        None => None,
+    };
     let p = out.join("metrics.csv");
     let csv = MetricsCsv::create(&p).map_err(io_err(&p))?;
     let mut outputs = Outputs {
@@ -350,17 +360,12 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         wall,
         case: resolved.clone(),
     };
-    if let Some(c) = &checkpoint {
-        let path = out.join(CHECKPOINT);
-        sim.load_state(c).map_err(|e| RunError::Resume { path: path.clone(), source: e.into() })?;
-        outputs.resume(c, &sim).map_err(|e| match e {
-            ResumeFailure::Checkpoint(e) => RunError::Resume { path: path.clone(), source: e.into() },
-            ResumeFailure::Run(e) => e,
-        })?;
+    if let Some(r) = resumed {
+        outputs.resume(r)?;
         if opts.progress {
             eprintln!(
                 "resuming from {} at t = {:.3} µs (step {}, output {}), {:.1} s of wall time before",
-                path.display(),
+                out.join(CHECKPOINT).display(),
                 sim.state.time * 1e6,
                 sim.state.step,
                 outputs.rows.len() - 1,
@@ -617,15 +622,55 @@ struct Outputs {
     case: String,
 }
 
-/// Why the outputs of a checkpoint could not be taken up.
-enum ResumeFailure {
-    Checkpoint(CheckpointError),
-    Run(RunError),
+/// What a checkpoint holds of the outputs up to its time.
+struct ResumedOutputs {
+    /// The metrics of every output.
+    rows: Vec<Metrics>,
+    /// The plot sections of every output.
+    sections: Vec<Sections>,
+    /// Wall time of the run up to the checkpoint, s.
+    wall_before: f64,
 }
 
-impl From<CheckpointError> for ResumeFailure {
-    fn from(e: CheckpointError) -> Self {
-        ResumeFailure::Checkpoint(e)
+impl ResumedOutputs {
+    /// Reads them from checkpoint `c` of simulation `sim` (which run writes fields).
+    fn read(c: &Checkpoint, sim: &Simulation, fields: bool) -> Result<ResumedOutputs, CheckpointError> {
+        let values = c.f64s("run.metrics")?;
+        if values.is_empty() || values.len() % 26 != 0 {
+            return Err(CheckpointError::Invalid {
+                name: "run.metrics".into(),
+                what: format!("{} values is not a whole number of rows", values.len()),
+            });
+        }
+        let rows: Vec<Metrics> = values.chunks_exact(26).map(|v| Metrics::from_values(v.try_into().expect("26 values"))).collect();
+        let frames = c.u64("run.frames")? as usize;
+        if fields && frames != rows.len() {
+            return Err(CheckpointError::Invalid {
+                name: "run.frames".into(),
+                what: format!("{frames} field frames for {} outputs", rows.len()),
+            });
+        }
+        // the sections: xz are nx × nz, yz ny × nz
+        let times = c.f64s("run.sections.time")?;
+        let g = &sim.setup.grid;
+        let (n, b) = (g.n, g.bounds());
+        let mut parts = Vec::new();
+        for (name, _) in SECTION_PARTS {
+            let per = if name.starts_with("xz") { n[0] * n[2] } else { n[1] * n[2] };
+            parts.push((c.f64s_of(&format!("run.sections.{name}"), per * times.len())?, per));
+        }
+        let sections = times
+            .iter()
+            .enumerate()
+            .map(|(q, &time)| {
+                let slice = |p: usize, axis: usize| {
+                    let (v, per) = parts[p];
+                    Slice { nx: n[axis], ny: n[2], x_range: b[axis], y_range: b[2], values: v[q * per..(q + 1) * per].to_vec() }
+                };
+                Sections { time, xz_t: slice(0, 0), xz_a: slice(1, 0), yz_t: slice(2, 1), yz_a: slice(3, 1) }
+            })
+            .collect();
+        Ok(ResumedOutputs { rows, sections, wall_before: c.f64("run.wall_seconds")? })
     }
 }
 
@@ -702,63 +747,24 @@ impl Outputs {
         w
     }
 
-    /// Takes up the outputs of checkpoint `c` (whose state `sim` now holds): the metrics
-    /// rows and plot sections up to its time; `metrics.csv` and `fields.pvd` are rewritten
-    /// with them, and the frames a stopped run wrote after the checkpoint are removed.
-    fn resume(&mut self, c: &Checkpoint, sim: &Simulation) -> Result<(), ResumeFailure> {
-        let values = c.f64s("run.metrics")?;
-        if values.is_empty() || values.len() % 26 != 0 {
-            return Err(CheckpointError::Invalid {
-                name: "run.metrics".into(),
-                what: format!("{} values is not a whole number of rows", values.len()),
-            }
-            .into());
-        }
-        self.rows = values.chunks_exact(26).map(|v| Metrics::from_values(v.try_into().expect("26 values"))).collect();
-        self.wall_before = c.f64("run.wall_seconds")?;
+    /// Takes up the outputs of a checkpoint: `metrics.csv` and `fields.pvd` are rewritten
+    /// with its rows, and the frames a stopped run wrote after the checkpoint are removed.
+    fn resume(&mut self, r: ResumedOutputs) -> Result<(), RunError> {
         let csv_path = self.out.join("metrics.csv");
-        for r in &self.rows {
-            self.csv.push(r).map_err(|e| ResumeFailure::Run(io_err(&csv_path)(e)))?;
+        for row in &r.rows {
+            self.csv.push(row).map_err(io_err(&csv_path))?;
         }
-        // the sections: xz are nx × nz, yz ny × nz
-        let times = c.f64s("run.sections.time")?;
-        let g = &sim.setup.grid;
-        let (n, b) = (g.n, g.bounds());
-        let mut parts = Vec::new();
-        for (name, _) in SECTION_PARTS {
-            let per = if name.starts_with("xz") { n[0] * n[2] } else { n[1] * n[2] };
-            parts.push((c.f64s_of(&format!("run.sections.{name}"), per * times.len())?, per));
-        }
-        self.sections = times
-            .iter()
-            .enumerate()
-            .map(|(q, &time)| {
-                let slice = |p: usize, axis: usize| {
-                    let (v, per) = parts[p];
-                    Slice { nx: n[axis], ny: n[2], x_range: b[axis], y_range: b[2], values: v[q * per..(q + 1) * per].to_vec() }
-                };
-                Sections { time, xz_t: slice(0, 0), xz_a: slice(1, 0), yz_t: slice(2, 1), yz_a: slice(3, 1) }
-            })
-            .collect();
-        let frames = c.u64("run.frames")? as usize;
         if self.fields {
-            if frames != self.rows.len() {
-                return Err(CheckpointError::Invalid {
-                    name: "run.frames".into(),
-                    what: format!("{frames} field frames for {} outputs", self.rows.len()),
-                }
-                .into());
-            }
-            let list = self.rows.iter().enumerate().map(|(i, r)| (r.time_s, format!("fields/fields_{i:04}.vti"))).collect();
+            let list = r.rows.iter().enumerate().map(|(i, row)| (row.time_s, format!("fields/fields_{i:04}.vti"))).collect();
             self.pvd = Collection::with_frames(self.out.join("fields.pvd"), list);
             let pp = self.out.join("fields.pvd");
-            self.pvd.write().map_err(|e| ResumeFailure::Run(io_err(&pp)(e)))?;
+            self.pvd.write().map_err(io_err(&pp))?;
         }
         for (dir, prefix) in [("fields", "fields_"), ("rays", "rays_")] {
-            remove_frames_from(&self.out.join(dir), prefix, self.rows.len())
-                .map_err(|e| ResumeFailure::Run(io_err(&self.out.join(dir))(e)))?;
+            let d = self.out.join(dir);
+            remove_frames_from(&d, prefix, r.rows.len()).map_err(io_err(&d))?;
         }
-        self.logged_limits = sim.totals.step_limits;
+        (self.rows, self.sections, self.wall_before) = (r.rows, r.sections, r.wall_before);
         Ok(())
     }
 

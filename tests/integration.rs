@@ -1017,6 +1017,8 @@ fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
     let (rc, err) = run_cli(&[&os(&longer), "--out".as_ref(), &os(&split), "--resume".as_ref(), &q]);
     assert_eq!(rc, 2, "{err}");
     assert!(err.contains("damaged or truncated"), "{err}");
+    // a refused resume leaves the folder as it was
+    assert_eq!(std::fs::read_to_string(full.join("metrics.csv")).unwrap(), std::fs::read_to_string(split.join("metrics.csv")).unwrap());
     // and without one there is nothing to resume
     let (rc, err) = run_cli(&[&os(&longer), "--out".as_ref(), &os(&d.join("nothing")), "--resume".as_ref(), &q]);
     assert_eq!(rc, 2, "{err}");
