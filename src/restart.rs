@@ -24,6 +24,9 @@ use crate::simulation::Simulation;
 /// Keys of the case file a resumed run may change (numerical and output controls; every
 /// other value must be the one the checkpoint was written with).
 pub const RESUMABLE_CHANGES: [&str; 4] = ["title", "time.end", "output", "solver"];
+/// Keys within [`RESUMABLE_CHANGES`] that may not change (the fields frames must go on as
+/// they began).
+const FIXED_OUTPUTS: [&str; 1] = ["output.fields"];
 /// Keys of `[time]` a resumed run may change besides `time.end`.
 const TIME_CONTROLS: [&str; 5] = ["max_dt", "max_courant", "max_gas_courant", "output_every", "max_beam_travel"];
 
@@ -33,7 +36,7 @@ pub enum ResumeError {
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
     #[error(
-        "the case differs from the one the checkpoint was written with in {}; a resumed run may change only time.end, time.max_dt, time.max_courant, time.max_gas_courant, time.max_beam_travel, time.output_every, [output], [solver] and the title",
+        "the case differs from the one the checkpoint was written with in {}; a resumed run may change only time.end, time.max_dt, time.max_courant, time.max_gas_courant, time.max_beam_travel, time.output_every, [output] (but output.fields), [solver] and the title",
         .0.join(", ")
     )]
     CaseChanged(Vec<String>),
@@ -56,6 +59,9 @@ pub fn case_differences(saved: &str, now: &str) -> Result<Vec<String>, ResumeErr
 }
 
 fn allowed(path: &str) -> bool {
+    if FIXED_OUTPUTS.iter().any(|k| path == *k) {
+        return false;
+    }
     if RESUMABLE_CHANGES.iter().any(|k| path == *k || path.starts_with(&format!("{k}."))) {
         return true;
     }
@@ -63,7 +69,9 @@ fn allowed(path: &str) -> bool {
 }
 
 fn diff(path: &str, a: &toml::Value, b: &toml::Value, out: &mut Vec<String>) {
-    if allowed(path) {
+    // a table is walked even where it may change, for the fixed keys inside it
+    let tables = matches!((a, b), (toml::Value::Table(_), toml::Value::Table(_)));
+    if allowed(path) && !tables {
         return;
     }
     match (a, b) {
@@ -179,6 +187,8 @@ impl Simulation {
         w.text("times.stage_names", &names.join("\n"));
         let secs: Vec<f64> = self.timers.stages.iter().map(|s| s.1.as_secs_f64()).collect();
         w.f64s("times.stage_seconds", &secs);
+        let r = &self.ray_stats;
+        w.u64s("ray_stats", &[r.rays, r.hits, r.capped, r.degenerate, r.split].map(|v| v as u64));
         if self.setup.case.physics.thermal {
             self.thermal.save_memory(w);
         }
@@ -281,7 +291,7 @@ impl Simulation {
             .iter()
             .zip(secs)
             // the stage names are a handful of short strings, leaked once per resumed run
-            .map(|(n, &s)| (&*Box::leak(n.to_string().into_boxed_str()), std::time::Duration::from_secs_f64(s.max(0.0))))
+            .map(|(n, &s)| (&*Box::leak(n.to_string().into_boxed_str()), std::time::Duration::try_from_secs_f64(s).unwrap_or_default()))
             .collect();
         if self.setup.case.physics.thermal {
             self.thermal.load_memory(c)?;
@@ -289,11 +299,21 @@ impl Simulation {
         if let Some(e) = self.evaporation.as_mut() {
             e.load(c)?;
         }
-        // what every step derives from the state
+        let r = c.u64s("ray_stats")?;
+        if r.len() != 5 {
+            return Err(CheckpointError::WrongLength { name: "ray_stats".into(), expected: 5, found: r.len() });
+        }
+        let n = |v: u64| v as usize;
+        self.ray_stats =
+            crate::laser::raytrace::RayStats { rays: n(r[0]), hits: n(r[1]), capped: n(r[2]), degenerate: n(r[3]), split: n(r[4]) };
+        // what every step derives from the state (a new simulation has the flow properties
+        // of the phases only until its first step: a checkpoint at t = 0 keeps them so)
         self.thermal.update_interface(&self.state.metal);
-        if let Some(mut flow) = self.flow.take() {
-            self.update_flow_properties(&mut flow);
-            self.flow = Some(flow);
+        if self.state.step > 0 {
+            if let Some(mut flow) = self.flow.take() {
+                self.update_flow_properties(&mut flow);
+                self.flow = Some(flow);
+            }
         }
         if let Some(m) = self.moving_before.as_mut() {
             m.save(&self.state);
@@ -309,12 +329,15 @@ mod tests {
     #[test]
     fn only_the_numerical_and_output_controls_may_change() {
         let saved = "title = \"a\"\n[time]\nend = 1e-4\nmax_dt = 1e-7\n[laser]\npower = 156.0\n[output]\nfields = true\n";
-        let now = "title = \"b\"\n[time]\nend = 2e-4\nmax_dt = 5e-8\n[laser]\npower = 208.0\n[output]\nfields = false\nplots = false\n";
+        let now = "title = \"b\"\n[time]\nend = 2e-4\nmax_dt = 5e-8\n[laser]\npower = 208.0\n[output]\nfields = true\nplots = false\nrays = true\n";
         let d = case_differences(saved, now).unwrap();
         assert_eq!(d, vec!["laser.power (156.0 in the checkpoint, 208.0 now)".to_string()]);
         let added = "[time]\nend = 1e-4\n[physics]\nflow = true\n";
         let d = case_differences("[time]\nend = 1e-4\n", added).unwrap();
         assert_eq!(d, vec!["physics (absent in the checkpoint, { flow = true } now)".to_string()]);
         assert!(case_differences(saved, saved).unwrap().is_empty());
+        // the fields frames go on as they began
+        let d = case_differences("[output]\nfields = true\n", "[output]\nfields = false\n").unwrap();
+        assert_eq!(d, vec!["output.fields (true in the checkpoint, false now)".to_string()]);
     }
 }

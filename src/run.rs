@@ -271,7 +271,9 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         env!("CARGO_PKG_VERSION")
     );
     let p = out.join("case.resolved.toml");
-    std::fs::write(&p, header + &resolved).map_err(io_err(&p))?;
+    if checkpoint.is_none() {
+        std::fs::write(&p, header.clone() + &resolved).map_err(io_err(&p))?;
+    }
     for w in &setup.warnings {
         eprintln!("warning: {w}");
     }
@@ -332,12 +334,21 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         std::fs::create_dir_all(&d).map_err(io_err(&d))?;
     }
     // a resumed run reads the whole checkpoint before it writes anything
-    let resumed = match &checkpoint {
+    let resuming = checkpoint.is_some();
+    let resumed = match checkpoint {
         Some(c) => {
             let path = out.join(CHECKPOINT);
             let fail = |e: CheckpointError| RunError::Resume { path: path.clone(), source: e.into() };
-            sim.load_state(c).map_err(fail)?;
-            Some(ResumedOutputs::read(c, &sim, fields).map_err(fail)?)
+            sim.load_state(&c).map_err(fail)?;
+            let outputs = ResumedOutputs::read(&c, &sim, fields).map_err(fail)?;
+            let version = c.text("keyhole_version").unwrap_or("unknown");
+            if version != env!("CARGO_PKG_VERSION") {
+                let w = format!("the checkpoint was written by keyhole {version}, and this is {}", env!("CARGO_PKG_VERSION"));
+                eprintln!("warning: {w}");
+                sim.setup.warnings.push(w);
+            }
+            std::fs::write(&p, header + &resolved).map_err(io_err(&p))?;
+            Some(outputs)
         }
         None => None,
     };
@@ -364,18 +375,20 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         outputs.resume(r)?;
         if opts.progress {
             eprintln!(
-                "resuming from {} at t = {:.3} µs (step {}, output {}), {:.1} s of wall time before",
+                "resuming from {} at t = {:.3} µs (step {}, output {}), {:.1} s of wall time before; outputs every {:.3} µs to {:.3} µs",
                 out.join(CHECKPOINT).display(),
                 sim.state.time * 1e6,
                 sim.state.step,
                 outputs.rows.len() - 1,
-                outputs.wall_before
+                outputs.wall_before,
+                sim.setup.output_every * 1e6,
+                sim.end_time() * 1e6
             );
         }
     }
     let mut progress = Progress::new(opts.progress, sim.end_time());
     outputs.log = opts.progress && !progress.is_bar();
-    let result = sim.drive_from(checkpoint.is_some(), |sim| outputs.emit(sim), |sim| progress.update(sim));
+    let result = sim.drive_from(resuming, |sim| outputs.emit(sim), |sim| progress.update(sim));
     let Outputs { pvd, rows, sections, wall_before, .. } = outputs;
     match result {
         Ok(()) => {}
@@ -720,7 +733,12 @@ impl Outputs {
         if self.checkpoints && (sim.finished() || self.last_checkpoint.elapsed().as_secs_f64() >= o.checkpoint_interval) {
             let clock = Instant::now();
             let path = out.join(CHECKPOINT);
-            self.checkpoint(sim).write(&path).map_err(io_err(&path))?;
+            // a checkpoint that cannot be written leaves the last one whole: the run goes on
+            if let Err(e) = self.checkpoint(sim).write(&path) {
+                let w = format!("checkpoint at t = {:.6e} s not written to {}: {e}", sim.state.time, path.display());
+                eprintln!("warning: {w}");
+                sim.setup.warnings.push(w);
+            }
             self.last_checkpoint = Instant::now();
             sim.timers.add("checkpoint", clock);
         }
@@ -763,6 +781,15 @@ impl Outputs {
         for (dir, prefix) in [("fields", "fields_"), ("rays", "rays_")] {
             let d = self.out.join(dir);
             remove_frames_from(&d, prefix, r.rows.len()).map_err(io_err(&d))?;
+        }
+        // the summary and plots of the stopped (or shorter) run are the resumed run's to write
+        let summary = self.out.join("summary.json");
+        if summary.exists() {
+            std::fs::remove_file(&summary).map_err(io_err(&summary))?;
+        }
+        let plots = self.out.join("plots");
+        if plots.is_dir() {
+            std::fs::remove_dir_all(&plots).map_err(io_err(&plots))?;
         }
         (self.rows, self.sections, self.wall_before) = (r.rows, r.sections, r.wall_before);
         Ok(())
@@ -823,7 +850,7 @@ fn remove_frames_from(dir: &Path, prefix: &str, from: usize) -> std::io::Result<
         let Some(name) = path.file_name().and_then(|n| n.to_str()) else { continue };
         let Some(rest) = name.strip_prefix(prefix) else { continue };
         let digits: String = rest.chars().take_while(|c| c.is_ascii_digit()).collect();
-        if digits.len() == 4 && digits.parse::<usize>().is_ok_and(|i| i >= from) {
+        if digits.len() >= 4 && digits.parse::<usize>().is_ok_and(|i| i >= from) {
             std::fs::remove_file(&path)?;
         }
     }

@@ -47,19 +47,41 @@ enum Payload {
     Text(String),
 }
 
-/// Records to be written, in order.
-#[derive(Default)]
+/// A checkpoint being written: the records are encoded as they are added (one copy of the
+/// data in memory, the file's bytes).
 pub struct CheckpointWriter {
-    records: Vec<(String, Payload)>,
+    bytes: Vec<u8>,
+    records: u64,
+}
+
+impl Default for CheckpointWriter {
+    fn default() -> Self {
+        Self::new()
+    }
 }
 
 impl CheckpointWriter {
     pub fn new() -> Self {
-        Self::default()
+        let mut bytes = Vec::new();
+        bytes.extend_from_slice(MAGIC);
+        bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        // the record count, filled in by `to_bytes`
+        bytes.extend_from_slice(&0u64.to_le_bytes());
+        CheckpointWriter { bytes, records: 0 }
+    }
+
+    fn head(&mut self, name: &str, kind: u8, count: usize, data_bytes: usize) {
+        self.records += 1;
+        self.bytes.reserve(11 + name.len() + data_bytes);
+        self.bytes.extend_from_slice(&(name.len() as u16).to_le_bytes());
+        self.bytes.extend_from_slice(name.as_bytes());
+        self.bytes.push(kind);
+        self.bytes.extend_from_slice(&(count as u64).to_le_bytes());
     }
 
     pub fn f64s(&mut self, name: &str, values: &[f64]) {
-        self.records.push((name.into(), Payload::F64(values.to_vec())));
+        self.head(name, 0, values.len(), 8 * values.len());
+        values.iter().for_each(|x| self.bytes.extend_from_slice(&x.to_le_bytes()));
     }
 
     pub fn f64(&mut self, name: &str, value: f64) {
@@ -67,7 +89,8 @@ impl CheckpointWriter {
     }
 
     pub fn u64s(&mut self, name: &str, values: &[u64]) {
-        self.records.push((name.into(), Payload::U64(values.to_vec())));
+        self.head(name, 1, values.len(), 8 * values.len());
+        values.iter().for_each(|x| self.bytes.extend_from_slice(&x.to_le_bytes()));
     }
 
     pub fn u64(&mut self, name: &str, value: u64) {
@@ -75,65 +98,36 @@ impl CheckpointWriter {
     }
 
     pub fn text(&mut self, name: &str, value: &str) {
-        self.records.push((name.into(), Payload::Text(value.into())));
+        self.head(name, 2, value.len(), value.len());
+        self.bytes.extend_from_slice(value.as_bytes());
     }
 
     /// The file's bytes.
-    pub fn to_bytes(&self) -> Vec<u8> {
-        let size: usize = self
-            .records
-            .iter()
-            .map(|(n, p)| {
-                11 + n.len()
-                    + match p {
-                        Payload::F64(v) => 8 * v.len(),
-                        Payload::U64(v) => 8 * v.len(),
-                        Payload::Text(t) => t.len(),
-                    }
-            })
-            .sum();
-        let mut b = Vec::with_capacity(MAGIC.len() + 12 + size + 8);
-        b.extend_from_slice(MAGIC);
-        b.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        b.extend_from_slice(&(self.records.len() as u64).to_le_bytes());
-        for (name, payload) in &self.records {
-            b.extend_from_slice(&(name.len() as u16).to_le_bytes());
-            b.extend_from_slice(name.as_bytes());
-            match payload {
-                Payload::F64(v) => {
-                    b.push(0);
-                    b.extend_from_slice(&(v.len() as u64).to_le_bytes());
-                    v.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
-                }
-                Payload::U64(v) => {
-                    b.push(1);
-                    b.extend_from_slice(&(v.len() as u64).to_le_bytes());
-                    v.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
-                }
-                Payload::Text(t) => {
-                    b.push(2);
-                    b.extend_from_slice(&(t.len() as u64).to_le_bytes());
-                    b.extend_from_slice(t.as_bytes());
-                }
-            }
-        }
-        let sum = fnv1a(&b);
-        b.extend_from_slice(&sum.to_le_bytes());
-        b
+    pub fn to_bytes(mut self) -> Vec<u8> {
+        let at = MAGIC.len() + 4;
+        self.bytes[at..at + 8].copy_from_slice(&self.records.to_le_bytes());
+        let sum = fnv1a(&self.bytes);
+        self.bytes.extend_from_slice(&sum.to_le_bytes());
+        self.bytes
     }
 
     /// Writes the file at `path` through a temporary file beside it (renamed over `path`
-    /// once complete and synced).
-    pub fn write(&self, path: &Path) -> std::io::Result<()> {
+    /// once complete and synced; removed if the write fails).
+    pub fn write(self, path: &Path) -> std::io::Result<()> {
         let mut tmp = path.as_os_str().to_owned();
         tmp.push(".partial");
         let tmp = PathBuf::from(tmp);
-        {
+        let bytes = self.to_bytes();
+        let result = (|| {
             let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(&self.to_bytes())?;
+            f.write_all(&bytes)?;
             f.sync_all()?;
+            std::fs::rename(&tmp, path)
+        })();
+        if result.is_err() {
+            let _ = std::fs::remove_file(&tmp);
         }
-        std::fs::rename(&tmp, path)
+        result
     }
 }
 
@@ -209,7 +203,12 @@ impl Checkpoint {
                 2 => Payload::Text(String::from_utf8(take(n)?.to_vec()).map_err(|_| CheckpointError::Corrupt(p()))?),
                 _ => return Err(CheckpointError::Corrupt(p())),
             };
-            records.insert(name, payload);
+            if records.insert(name, payload).is_some() {
+                return Err(CheckpointError::Corrupt(p()));
+            }
+        }
+        if at != body.len() {
+            return Err(CheckpointError::Corrupt(p()));
         }
         Ok(Checkpoint { records })
     }
