@@ -59,7 +59,7 @@ pub fn case_differences(saved: &str, now: &str) -> Result<Vec<String>, ResumeErr
 }
 
 fn allowed(path: &str) -> bool {
-    if FIXED_OUTPUTS.iter().any(|k| path == *k) {
+    if FIXED_OUTPUTS.contains(&path) {
         return false;
     }
     if RESUMABLE_CHANGES.iter().any(|k| path == *k || path.starts_with(&format!("{k}."))) {
