@@ -67,7 +67,8 @@ enum Command {
         #[command(subcommand)]
         kind: BenchKind,
     },
-    /// Process map: run the case over a grid of laser powers and scan speeds (resumable),
+    /// Process map: run the case over a grid of laser powers and scan speeds (resumable:
+    /// finished cases are skipped, unfinished ones go on from their checkpoints),
     /// writing sweep.csv and pv_map.png.
     Sweep {
         /// Base case file (TOML) with a moving laser path.

@@ -187,17 +187,36 @@ pub fn sweep(base_path: &Path, opts: &SweepOptions) -> Result<Vec<SweepPoint>, S
                         eprintln!("sweep [{}/{total}] P = {p} W, V = {v} m/s: running in {}", i + 1, folder.display());
                     }
                     // files the case names resolve against the base case's folder
-                    let outcome = crate::case::load_str_in(text, name, &base_dir).map_err(|e| e.to_string()).and_then(|setup| {
-                        // a folder without summary.json is an unfinished run: start it again
-                        run(setup, &RunOptions { out: folder.clone(), overwrite: true, progress: false, resume: false })
-                            .map_err(|e| e.to_string())
-                    });
+                    let load = || crate::case::load_str_in(text, name, &base_dir).map_err(|e| e.to_string());
+                    // a folder without summary.json is an unfinished run: it goes on from its
+                    // checkpoint, or starts again where it has none it can resume from
+                    let (mut continued, mut outcome) = (false, Err(String::new()));
+                    if folder.join(crate::run::CHECKPOINT).is_file() {
+                        let setup = load();
+                        match setup
+                            .map(|setup| run(setup, &RunOptions { out: folder.clone(), overwrite: false, progress: false, resume: true }))
+                        {
+                            Ok(Ok(_)) => (continued, outcome) = (true, Ok(())),
+                            // a checkpoint this case cannot continue: start again below
+                            Ok(Err(crate::run::RunError::Resume { .. })) | Err(_) => {}
+                            Ok(Err(e)) => (continued, outcome) = (true, Err(e.to_string())),
+                        }
+                    }
+                    if !continued {
+                        outcome = load().and_then(|setup| {
+                            run(setup, &RunOptions { out: folder.clone(), overwrite: true, progress: false, resume: false })
+                                .map(|_| ())
+                                .map_err(|e| e.to_string())
+                        });
+                    }
                     match outcome {
-                        Ok(_) => "ok".to_string(),
+                        Ok(()) if continued => "ok (continued from its checkpoint)".to_string(),
+                        Err(e) if continued => format!("failed (continued from its checkpoint): {e}"),
+                        Ok(()) => "ok".to_string(),
                         Err(e) => format!("failed: {e}"),
                     }
                 };
-                if point.status != "ok" && point.status != "resumed" {
+                if !point.status.starts_with("ok") && point.status != "resumed" {
                     if opts.progress {
                         eprintln!("sweep [{}/{total}] P = {p} W, V = {v} m/s: {}", i + 1, point.status);
                     }

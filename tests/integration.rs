@@ -1024,3 +1024,41 @@ fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
     assert_eq!(rc, 2, "{err}");
     assert!(err.contains("no checkpoint there"), "{err}");
 }
+
+#[test]
+fn a_sweep_continues_an_unfinished_case_from_its_checkpoint() {
+    let d = scratch("sweep-continue");
+    let base = write_case(&d, "base.toml", SMALL);
+    let out = d.join("sweep");
+    let sweep = || {
+        let o = keyhole()
+            .arg("sweep")
+            .arg(&base)
+            .args(["--power", "60", "--speed", "2.0", "--jobs", "1", "--threads", "1", "-q"])
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(out.join("sweep.csv")).unwrap()
+    };
+    sweep();
+    let folder = out.join("P60W_V2mps");
+    let finished = std::fs::read_to_string(folder.join("metrics.csv")).unwrap();
+    // the same case stopped half way: its checkpoint stands in for a run that was killed
+    let resolved = std::fs::read_to_string(folder.join("case.resolved.toml")).unwrap();
+    let (head, tail) = resolved.split_once("\nend = ").unwrap();
+    let end: f64 = tail.lines().next().unwrap().trim().parse().unwrap();
+    let half = write_case(&d, "half.toml", &format!("{head}\nend = {:e}\n{}", end / 2.0, tail.split_once('\n').unwrap().1));
+    let o = keyhole().arg("run").arg(&half).arg("--out").arg(d.join("half")).args(["--threads", "1", "-q"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::copy(d.join("half/checkpoint.bin"), folder.join("checkpoint.bin")).unwrap();
+    std::fs::remove_file(folder.join("summary.json")).unwrap();
+    let csv = sweep();
+    assert!(csv.contains("ok (continued from its checkpoint)"), "{csv}");
+    let continued = std::fs::read_to_string(folder.join("metrics.csv")).unwrap();
+    assert_eq!(continued.lines().count(), finished.lines().count());
+    assert!(folder.join("summary.json").is_file());
+    // a finished case is not run again
+    assert!(sweep().contains(",resumed,"));
+}
