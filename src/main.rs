@@ -39,6 +39,10 @@ enum Command {
         /// the step controls, [output] and [solver]).
         #[arg(long, conflicts_with = "overwrite")]
         resume: bool,
+        /// Stop with a checkpoint once this much wall time has passed (seconds, or with a
+        /// unit: 90m, 2h, 1d); continue later with --resume.
+        #[arg(long, value_parser = parse_wall_time)]
+        wall_limit: Option<f64>,
     },
     /// Validate a case and print it resolved, with units, cell count, memory and steps.
     Check {
@@ -171,6 +175,22 @@ fn run_bench<R: std::fmt::Display>(threads: usize, bench: impl FnOnce() -> Resul
     }
 }
 
+/// A wall time: seconds, or a number with the unit s, m, h or d.
+fn parse_wall_time(text: &str) -> Result<f64, String> {
+    let t = text.trim();
+    let (number, scale) = match t.char_indices().last() {
+        Some((i, 's')) => (&t[..i], 1.0),
+        Some((i, 'm')) => (&t[..i], 60.0),
+        Some((i, 'h')) => (&t[..i], 3600.0),
+        Some((i, 'd')) => (&t[..i], 86400.0),
+        _ => (t, 1.0),
+    };
+    match number.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v * scale),
+        _ => Err(format!("{text:?} is not a wall time: give seconds (>= 0) or a number with s, m, h or d (e.g. 90m, 2h)")),
+    }
+}
+
 fn set_threads(threads: Option<usize>) -> Result<(), String> {
     if let Some(n) = threads {
         if n == 0 {
@@ -191,7 +211,18 @@ fn load(path: &std::path::Path) -> Result<Setup, String> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Run { case, out, threads, overwrite, quiet, resume } => {
+        Command::Run { case, out, threads, overwrite, quiet, resume, wall_limit } => {
+            // the first Ctrl-C (or SIGTERM) stops the run at its next step with a
+            // checkpoint; a second one ends the process at once
+            let handler = ctrlc::set_handler(|| {
+                if keyhole::run::STOP_REQUESTED.swap(true, std::sync::atomic::Ordering::SeqCst) {
+                    std::process::exit(130);
+                }
+                eprintln!("\nstopping at the next step with a checkpoint (press Ctrl-C again to quit at once)");
+            });
+            if let Err(e) = handler {
+                eprintln!("warning: Ctrl-C will end the run without a checkpoint ({e})");
+            }
             if let Err(e) = set_threads(threads) {
                 eprintln!("error: {e}");
                 return ExitCode::from(2);
@@ -251,7 +282,7 @@ fn main() -> ExitCode {
                     out.display()
                 );
             }
-            match run(setup, &RunOptions { out: out.clone(), overwrite, progress: !quiet, resume }) {
+            match run(setup, &RunOptions { out: out.clone(), overwrite, progress: !quiet, resume, wall_limit }) {
                 Ok(s) => {
                     if !quiet {
                         let thermal = thermal_run;
@@ -303,7 +334,11 @@ fn main() -> ExitCode {
                     ExitCode::SUCCESS
                 }
                 Err(e) => {
-                    eprintln!("error: {e}");
+                    if matches!(e, keyhole::run::RunError::Stopped { .. }) {
+                        eprintln!("\n{e}");
+                    } else {
+                        eprintln!("error: {e}");
+                    }
                     ExitCode::from(e.exit_code() as u8)
                 }
             }

@@ -6,7 +6,7 @@ use crate::io::plots::{self, Panel, Slice};
 use crate::io::vtk::{self, CellArray, Collection, PointArray, Width};
 use crate::io::{Metrics, MetricsCsv};
 use crate::restart::{case_differences, ResumeError};
-use crate::simulation::{DriveError, SimError, Simulation};
+use crate::simulation::{DriveEnd, DriveError, SimError, Simulation};
 use serde::Serialize;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -23,6 +23,30 @@ pub struct RunOptions {
     pub progress: bool,
     /// Continue the run in `out` from its `checkpoint.bin` instead of starting at t = 0.
     pub resume: bool,
+    /// Stop with a checkpoint after the first step past this much wall time, s.
+    pub wall_limit: Option<f64>,
+}
+
+/// Set (by the command line's Ctrl-C / SIGTERM handler) to stop every run at its next step
+/// with a checkpoint.
+pub static STOP_REQUESTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Why a run stopped before its end with a checkpoint to resume from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopReason {
+    /// `--wall-limit` was reached.
+    WallLimit,
+    /// Ctrl-C or SIGTERM.
+    Interrupt,
+}
+
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            StopReason::WallLimit => "the wall-time limit (--wall-limit) was reached",
+            StopReason::Interrupt => "interrupted (Ctrl-C or SIGTERM)",
+        })
+    }
 }
 
 /// Why a run stopped early.
@@ -38,6 +62,11 @@ pub enum RunError {
     Sim(SimError, PathBuf),
     #[error("cannot resume from {path}: {source}")]
     Resume { path: PathBuf, source: ResumeError },
+    #[error("stopped at t = {time:.6e} s (step {step}) before the end: {reason}; {}", match .checkpoint {
+        Some(p) => format!("continue with `keyhole run --out {} --resume`", p.parent().map_or_else(|| ".".into(), |d| d.display().to_string())),
+        None => "no checkpoint was written (output.checkpoint = false, or a [powder] case), so the run cannot be continued".into(),
+    })]
+    Stopped { time: f64, step: u64, reason: StopReason, checkpoint: Option<PathBuf> },
 }
 
 impl RunError {
@@ -45,6 +74,9 @@ impl RunError {
     pub fn exit_code(&self) -> i32 {
         match self {
             RunError::OutputNotEmpty(_) | RunError::Resume { .. } => 2,
+            // a planned stop is a success; an interrupted process exits as shells expect
+            RunError::Stopped { reason: StopReason::WallLimit, .. } => 0,
+            RunError::Stopped { reason: StopReason::Interrupt, .. } => 130,
             _ => 1,
         }
     }
@@ -388,10 +420,32 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
     }
     let mut progress = Progress::new(opts.progress, sim.end_time());
     outputs.log = opts.progress && !progress.is_bar();
-    let result = sim.drive_from(resuming, |sim| outputs.emit(sim), |sim| progress.update(sim));
+    let limit = opts.wall_limit;
+    let leg = Instant::now();
+    let mut reason = None;
+    let should_stop = |_: &Simulation| {
+        reason = if STOP_REQUESTED.load(std::sync::atomic::Ordering::Relaxed) {
+            Some(StopReason::Interrupt)
+        } else if limit.is_some_and(|l| leg.elapsed().as_secs_f64() >= l) {
+            Some(StopReason::WallLimit)
+        } else {
+            None
+        };
+        reason.is_some()
+    };
+    let result = sim.drive_from(resuming, |sim| outputs.emit(sim), |sim| progress.update(sim), should_stop);
+    if let (Ok(DriveEnd::Stopped), Some(reason)) = (&result, reason) {
+        progress.finish();
+        // the state after the last step: a resumed run goes on from it to the same outputs
+        let checkpoint = outputs.checkpoints.then(|| out.join(CHECKPOINT));
+        if let Some(path) = &checkpoint {
+            outputs.checkpoint(&sim).write(path).map_err(io_err(path))?;
+        }
+        return Err(RunError::Stopped { time: sim.state.time, step: sim.state.step, reason, checkpoint });
+    }
     let Outputs { pvd, rows, sections, wall_before, .. } = outputs;
     match result {
-        Ok(()) => {}
+        Ok(_) => {}
         Err(DriveError::Output(e)) => {
             progress.finish();
             return Err(e);

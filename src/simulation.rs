@@ -267,6 +267,15 @@ pub fn memory_estimate(setup: &Setup) -> u64 {
     (cells * per_cell) as u64 + 3 * 24_000 * 5 * 8
 }
 
+/// How [`Simulation::drive_from`] ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DriveEnd {
+    /// At the end time.
+    Finished,
+    /// Before it, after a step at which the caller asked to stop.
+    Stopped,
+}
+
 /// Failure of [`Simulation::drive`]: the simulation, or the output callback.
 #[derive(Debug)]
 pub enum DriveError<E> {
@@ -737,18 +746,20 @@ impl Simulation {
         on_output: impl FnMut(&mut Simulation) -> Result<(), E>,
         on_step: impl FnMut(&Simulation),
     ) -> Result<(), DriveError<E>> {
-        self.drive_from(false, on_output, on_step)
+        self.drive_from(false, on_output, on_step, |_| false).map(|_| ())
     }
 
-    /// As [`Simulation::drive`]; `resumed`: the state is a checkpoint's, written at the
-    /// output time `last_output`, so the outputs go on from the next one (the first is not
-    /// repeated) along the same sequence of output times as the uninterrupted run.
+    /// As [`Simulation::drive`]; `resumed`: the state is a checkpoint's, taken after the
+    /// output time `last_output`, so the outputs go on from the next one (the last is not
+    /// repeated) along the same sequence of output times as the uninterrupted run. After
+    /// every step short of the end, `stop` may end the run there ([`DriveEnd::Stopped`]).
     pub fn drive_from<E>(
         &mut self,
         resumed: bool,
         mut on_output: impl FnMut(&mut Simulation) -> Result<(), E>,
         mut on_step: impl FnMut(&Simulation),
-    ) -> Result<(), DriveError<E>> {
+        mut stop: impl FnMut(&Simulation) -> bool,
+    ) -> Result<DriveEnd, DriveError<E>> {
         let every = self.setup.output_every;
         let end = self.end_time();
         let mut next_output = if resumed { (self.last_output + every).min(end) } else { every.min(end) };
@@ -778,12 +789,15 @@ impl Simulation {
                 next_output = (next_output + every).min(end);
             }
             on_step(self);
+            if !self.finished() && stop(self) {
+                return Ok(DriveEnd::Stopped);
+            }
         }
         if last_output < self.state.time {
             self.last_output = self.state.time;
             on_output(self).map_err(DriveError::Output)?;
         }
-        Ok(())
+        Ok(DriveEnd::Finished)
     }
 
     /// Stops on non-finite or non-positive temperatures, volume fractions outside

@@ -176,6 +176,19 @@ pub fn sweep(base_path: &Path, opts: &SweepOptions) -> Result<Vec<SweepPoint>, S
                 if i >= total {
                     break;
                 }
+                if crate::run::STOP_REQUESTED.load(Ordering::Relaxed) {
+                    // interrupted: the cases not started stay for the next sweep
+                    let (p, v, name, _) = &work[i];
+                    let point = SweepPoint {
+                        power: *p,
+                        speed: *v,
+                        folder: opts.out.join(name),
+                        status: "not run (interrupted)".into(),
+                        ..Default::default()
+                    };
+                    results.lock().expect("no sweep worker panics while holding the results")[i] = point;
+                    continue;
+                }
                 let (p, v, name, text) = &work[i];
                 let folder = opts.out.join(name);
                 let mut point = SweepPoint { power: *p, speed: *v, folder: folder.clone(), ..Default::default() };
@@ -193,9 +206,12 @@ pub fn sweep(base_path: &Path, opts: &SweepOptions) -> Result<Vec<SweepPoint>, S
                     let (mut continued, mut outcome) = (false, Err(String::new()));
                     if folder.join(crate::run::CHECKPOINT).is_file() {
                         let setup = load();
-                        match setup
-                            .map(|setup| run(setup, &RunOptions { out: folder.clone(), overwrite: false, progress: false, resume: true }))
-                        {
+                        match setup.map(|setup| {
+                            run(
+                                setup,
+                                &RunOptions { out: folder.clone(), overwrite: false, progress: false, resume: true, wall_limit: None },
+                            )
+                        }) {
                             Ok(Ok(_)) => (continued, outcome) = (true, Ok(())),
                             // a checkpoint this case cannot continue: start again below
                             Ok(Err(crate::run::RunError::Resume { .. })) | Err(_) => {}
@@ -204,12 +220,17 @@ pub fn sweep(base_path: &Path, opts: &SweepOptions) -> Result<Vec<SweepPoint>, S
                     }
                     if !continued {
                         outcome = load().and_then(|setup| {
-                            run(setup, &RunOptions { out: folder.clone(), overwrite: true, progress: false, resume: false })
-                                .map(|_| ())
-                                .map_err(|e| e.to_string())
+                            run(
+                                setup,
+                                &RunOptions { out: folder.clone(), overwrite: true, progress: false, resume: false, wall_limit: None },
+                            )
+                            .map(|_| ())
+                            .map_err(|e| e.to_string())
                         });
                     }
                     match outcome {
+                        // interrupted with a checkpoint: the next sweep continues it
+                        Err(e) if e.starts_with("stopped") => e,
                         Ok(()) if continued => "ok (continued from its checkpoint)".to_string(),
                         Err(e) if continued => format!("failed (continued from its checkpoint): {e}"),
                         Ok(()) => "ok".to_string(),

@@ -1008,6 +1008,29 @@ fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(split.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["steps"], 397);
 
+    // a run stopped by its wall-time limit after its first step (not an output time) goes on
+    // from there to the same outputs
+    let stopped = d.join("stopped");
+    let (rc, err) = run_cli(&[
+        &os(&full_case),
+        "--out".as_ref(),
+        &os(&stopped),
+        "--threads".as_ref(),
+        "1".as_ref(),
+        "--wall-limit".as_ref(),
+        "0".as_ref(),
+        &q,
+    ]);
+    assert_eq!(rc, 0, "{err}");
+    assert!(err.contains("(step 1) before the end: the wall-time limit") && err.contains("--resume"), "{err}");
+    assert!(!stopped.join("summary.json").exists());
+    let (rc, err) = run_cli(&["--out".as_ref(), &os(&stopped), "--threads".as_ref(), "1".as_ref(), "--resume".as_ref(), &q]);
+    assert_eq!(rc, 0, "{err}");
+    assert_eq!(std::fs::read_to_string(full.join("metrics.csv")).unwrap(), std::fs::read_to_string(stopped.join("metrics.csv")).unwrap());
+    let (rc, err) = run_cli(&[&os(&full_case), "--out".as_ref(), &os(&d.join("bad")), "--wall-limit".as_ref(), "two hours".as_ref(), &q]);
+    assert_eq!(rc, 2, "{err}");
+    assert!(err.contains("is not a wall time"), "{err}");
+
     // a damaged checkpoint is refused, not read
     let mut bytes = std::fs::read(split.join("checkpoint.bin")).unwrap();
     let mid = bytes.len() / 2;
