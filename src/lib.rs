@@ -31,6 +31,7 @@ pub mod restart;
 pub mod run;
 pub mod simulation;
 pub mod state;
+pub mod stats;
 pub mod step;
 pub mod sweep;
 pub mod thermal;

@@ -96,6 +96,19 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Quasi-steady statistics of finished or running runs from their metrics.csv: keyhole
+    /// depth, front-wall angle, absorptivity, melt pool, speeds and balances over a window.
+    Stats {
+        /// Output folders.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Window start, s [default: half the last row's time].
+        #[arg(long)]
+        from: Option<f64>,
+        /// Window end, s [default: the last row].
+        #[arg(long)]
+        to: Option<f64>,
+    },
     /// Print the case-file reference (docs/case-reference.md).
     Docs,
 }
@@ -173,6 +186,33 @@ fn run_bench<R: std::fmt::Display>(threads: usize, bench: impl FnOnce() -> Resul
             ExitCode::from(1)
         }
     }
+}
+
+/// Prints one run's window statistics (µm, degrees, m/s).
+fn print_stats(dir: &std::path::Path, s: &keyhole::stats::WindowStats) {
+    let um = |x: &keyhole::stats::Spread| format!("{:.1} ± {:.1} µm ({:.1}–{:.1})", x.mean * 1e6, x.std * 1e6, x.min * 1e6, x.max * 1e6);
+    println!(
+        "{}: {} outputs from {:.2} to {:.2} µs (last row at {:.2} µs, step {})",
+        dir.display(),
+        s.rows,
+        s.from_s * 1e6,
+        s.to_s * 1e6,
+        s.last_time_s * 1e6,
+        s.last_step
+    );
+    println!("  keyhole depth        {}", um(&s.keyhole_depth_m));
+    let f = &s.front_wall_angle_deg;
+    println!("  front-wall angle     {:.1} ± {:.1}° ({:.1}–{:.1})", f.mean, f.std, f.min, f.max);
+    let a = &s.absorptivity;
+    println!("  absorptivity         {:.3} ± {:.3} ({:.3}–{:.3})", a.mean, a.std, a.min, a.max);
+    println!("  melt depth           {}", um(&s.melt_depth_m));
+    println!("  melt width           {}", um(&s.melt_width_m));
+    let (v, m) = (&s.max_vapor_speed_m_s, &s.max_melt_speed_m_s);
+    println!("  largest speeds       vapour {:.0}–{:.0} m/s, melt {:.2}–{:.2} m/s", v.min, v.max, m.min, m.max);
+    println!(
+        "  balances (last row)  metal {:+.1e}, vapour {:+.1e}, energy {:+.1e}",
+        s.mass_error_metal, s.mass_error_vapor, s.energy_error
+    );
 }
 
 /// A wall time: seconds, or a number with the unit s, m, h or d.
@@ -342,6 +382,19 @@ fn main() -> ExitCode {
                     ExitCode::from(e.exit_code() as u8)
                 }
             }
+        }
+        Command::Stats { runs, from, to } => {
+            let mut code = ExitCode::SUCCESS;
+            for dir in &runs {
+                match keyhole::stats::window_stats(dir, from, to) {
+                    Ok(s) => print_stats(dir, &s),
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        code = ExitCode::from(2);
+                    }
+                }
+            }
+            code
         }
         Command::Check { case } => match load(&case) {
             Ok(setup) => {

@@ -9,7 +9,6 @@
 //! depth there, with the melt width, depth, front-wall angle and absorptivity; `pv_map.png`
 //! shows the depth over the P–V plane.
 
-use crate::io::read_csv;
 use crate::run::{run, RunOptions};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -110,30 +109,19 @@ fn trim(v: f64) -> String {
     s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
-/// Quasi-steady statistics of a finished run from its `metrics.csv`: the rows of the second
-/// half of the run.
+/// Quasi-steady statistics of a finished run from its `metrics.csv`, over the rows of the
+/// second half of the run ([`crate::stats::window_stats`]): keyhole depth mean and standard
+/// deviation, melt width and depth, front-wall angle and absorptivity (means).
 pub fn quasi_steady(folder: &Path) -> Result<[f64; 6], String> {
-    let path = folder.join("metrics.csv");
-    let (header, rows) = read_csv(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    let col = |name: &str| header.iter().position(|h| h == name).ok_or(format!("{} has no column {name}", path.display()));
-    let (t, kd, w, d, a, fw) = (
-        col("time_s")?,
-        col("keyhole_depth_m")?,
-        col("melt_width_m")?,
-        col("melt_depth_m")?,
-        col("absorptivity")?,
-        col("front_wall_angle_deg")?,
-    );
-    let end = rows.iter().map(|r| r[t]).fold(0.0, f64::max);
-    let late: Vec<&Vec<f64>> = rows.iter().filter(|r| r[t] >= 0.5 * end && r[t] > 0.0).collect();
-    if late.is_empty() {
-        return Err(format!("{} has no rows in the second half of the run", path.display()));
-    }
-    let n = late.len() as f64;
-    let mean = |c: usize| late.iter().map(|r| r[c]).sum::<f64>() / n;
-    let depth = mean(kd);
-    let std = (late.iter().map(|r| (r[kd] - depth).powi(2)).sum::<f64>() / n).sqrt();
-    Ok([depth, std, mean(w), mean(d), mean(fw), mean(a)])
+    let s = crate::stats::window_stats(folder, None, None)?;
+    Ok([
+        s.keyhole_depth_m.mean,
+        s.keyhole_depth_m.std,
+        s.melt_width_m.mean,
+        s.melt_depth_m.mean,
+        s.front_wall_angle_deg.mean,
+        s.absorptivity.mean,
+    ])
 }
 
 /// Runs the sweep of `base_path`; returns the points (failed ones with their error).

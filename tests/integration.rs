@@ -1084,4 +1084,12 @@ fn a_sweep_continues_an_unfinished_case_from_its_checkpoint() {
     assert!(folder.join("summary.json").is_file());
     // a finished case is not run again
     assert!(sweep().contains(",resumed,"));
+    // and its quasi-steady numbers are one command away
+    let o = keyhole().arg("stats").arg(&folder).args(["--from", "20e-6"]).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("27 outputs from 20.00 to 60.00 µs") && text.contains("melt depth"), "{text}");
+    let o = keyhole().arg("stats").arg(&folder).args(["--from", "1"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no rows between"));
 }
