@@ -215,6 +215,20 @@ fn print_stats(dir: &std::path::Path, s: &keyhole::stats::WindowStats) {
     );
 }
 
+/// The first Ctrl-C (or SIGTERM) stops the runs at their next step with a checkpoint; a
+/// second one ends the process at once.
+fn install_stop_handler() {
+    let handler = ctrlc::set_handler(|| {
+        if keyhole::run::STOP_REQUESTED.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\nstopping at the next step with a checkpoint (press Ctrl-C again to quit at once)");
+    });
+    if let Err(e) = handler {
+        eprintln!("warning: Ctrl-C will end the run without a checkpoint ({e})");
+    }
+}
+
 /// A wall time: seconds, or a number with the unit s, m, h or d.
 fn parse_wall_time(text: &str) -> Result<f64, String> {
     let t = text.trim();
@@ -252,17 +266,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
         Command::Run { case, out, threads, overwrite, quiet, resume, wall_limit } => {
-            // the first Ctrl-C (or SIGTERM) stops the run at its next step with a
-            // checkpoint; a second one ends the process at once
-            let handler = ctrlc::set_handler(|| {
-                if keyhole::run::STOP_REQUESTED.swap(true, std::sync::atomic::Ordering::SeqCst) {
-                    std::process::exit(130);
-                }
-                eprintln!("\nstopping at the next step with a checkpoint (press Ctrl-C again to quit at once)");
-            });
-            if let Err(e) = handler {
-                eprintln!("warning: Ctrl-C will end the run without a checkpoint ({e})");
-            }
+            install_stop_handler();
             if let Err(e) = set_threads(threads) {
                 eprintln!("error: {e}");
                 return ExitCode::from(2);
@@ -496,6 +500,8 @@ fn main() -> ExitCode {
                 eprintln!("error: --jobs must be at least 1");
                 return ExitCode::from(2);
             }
+            // Ctrl-C stops the running cases with checkpoints; the next sweep goes on from them
+            install_stop_handler();
             let stem = case.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "case".into());
             let out = out.unwrap_or_else(|| PathBuf::from("out").join(format!("{stem}-sweep")));
             let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -512,7 +518,10 @@ fn main() -> ExitCode {
                     if !quiet {
                         eprintln!("sweep: {} cases, {} failed; {}/{{sweep.csv, pv_map.png}}", points.len(), failed, out.display());
                     }
-                    if failed > 0 {
+                    if keyhole::run::STOP_REQUESTED.load(std::sync::atomic::Ordering::SeqCst) {
+                        eprintln!("sweep interrupted: the same command goes on from the checkpoints of the cases it stopped");
+                        ExitCode::from(130)
+                    } else if failed > 0 {
                         ExitCode::from(1)
                     } else {
                         ExitCode::SUCCESS
