@@ -418,7 +418,7 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
             );
         }
     }
-    let mut progress = Progress::new(opts.progress, sim.end_time());
+    let mut progress = Progress::new(opts.progress, sim.end_time(), sim.state.time);
     outputs.log = opts.progress && !progress.is_bar();
     let limit = opts.wall_limit;
     let leg = Instant::now();
@@ -1026,13 +1026,17 @@ struct Progress {
 }
 
 impl Progress {
-    fn new(enabled: bool, end: f64) -> Self {
+    /// A bar from simulated time `start` (s; a resumed run's) to `end` (s).
+    fn new(enabled: bool, end: f64, start: f64) -> Self {
         let bar = (enabled && std::io::stderr().is_terminal()).then(|| {
             let b = indicatif::ProgressBar::new(1000);
             b.set_style(
                 indicatif::ProgressStyle::with_template("{bar:30.cyan/blue} {percent:>3}% {msg} ETA {eta}")
                     .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
             );
+            // the ETA from this process's own pace, not from the part done before a resume
+            b.set_position((1000.0 * start / end) as u64);
+            b.reset_eta();
             b
         });
         Progress { bar, end, last_metrics: Instant::now() }
