@@ -213,11 +213,6 @@ impl Checkpoint {
         Ok(Checkpoint { records })
     }
 
-    /// Whether the record `name` exists.
-    pub fn has(&self, name: &str) -> bool {
-        self.records.contains_key(name)
-    }
-
     /// The f64 record `name`, of any length.
     pub fn f64s(&self, name: &str) -> Result<&[f64], CheckpointError> {
         match self.records.get(name) {
