@@ -178,7 +178,7 @@ fn run_bench<R: std::fmt::Display>(threads: usize, bench: impl FnOnce() -> Resul
     }
     match bench() {
         Ok(r) => {
-            println!("{r}");
+            let _ = std::io::Write::write_all(&mut std::io::stdout().lock(), format!("{r}\n").as_bytes());
             ExitCode::SUCCESS
         }
         Err(e) => {
@@ -188,45 +188,47 @@ fn run_bench<R: std::fmt::Display>(threads: usize, bench: impl FnOnce() -> Resul
     }
 }
 
-/// Prints one run's window statistics (µm, degrees, m/s).
+/// Prints one run's window statistics (µm, degrees, m/s); a closed pipe ends the output quietly.
 fn print_stats(dir: &std::path::Path, s: &keyhole::stats::WindowStats) {
+    use std::io::Write;
     let um = |x: &keyhole::stats::Spread| format!("{:.1} ± {:.1} µm ({:.1}–{:.1})", x.mean * 1e6, x.std * 1e6, x.min * 1e6, x.max * 1e6);
-    println!(
-        "{}: {} outputs from {:.2} to {:.2} µs (last row at {:.2} µs, step {})",
+    let (f, a) = (&s.front_wall_angle_deg, &s.absorptivity);
+    let (v, m) = (&s.max_vapor_speed_m_s, &s.max_melt_speed_m_s);
+    let text = format!(
+        "{}: {} outputs from {:.2} to {:.2} µs (last row at {:.2} µs, step {})\n\
+         \x20 keyhole depth        {}\n\
+         \x20 front-wall angle     {:.1} ± {:.1}° ({:.1}–{:.1})\n\
+         \x20 absorptivity         {:.3} ± {:.3} ({:.3}–{:.3})\n\
+         \x20 melt depth           {}\n\
+         \x20 melt width           {}\n\
+         \x20 largest speeds       vapour {:.0}–{:.0} m/s, melt {:.2}–{:.2} m/s\n\
+         \x20 balances (last row)  metal {:+.1e}, vapour {:+.1e}, energy {:+.1e}\n",
         dir.display(),
         s.rows,
         s.from_s * 1e6,
         s.to_s * 1e6,
         s.last_time_s * 1e6,
-        s.last_step
+        s.last_step,
+        um(&s.keyhole_depth_m),
+        f.mean,
+        f.std,
+        f.min,
+        f.max,
+        a.mean,
+        a.std,
+        a.min,
+        a.max,
+        um(&s.melt_depth_m),
+        um(&s.melt_width_m),
+        v.min,
+        v.max,
+        m.min,
+        m.max,
+        s.mass_error_metal,
+        s.mass_error_vapor,
+        s.energy_error
     );
-    println!("  keyhole depth        {}", um(&s.keyhole_depth_m));
-    let f = &s.front_wall_angle_deg;
-    println!("  front-wall angle     {:.1} ± {:.1}° ({:.1}–{:.1})", f.mean, f.std, f.min, f.max);
-    let a = &s.absorptivity;
-    println!("  absorptivity         {:.3} ± {:.3} ({:.3}–{:.3})", a.mean, a.std, a.min, a.max);
-    println!("  melt depth           {}", um(&s.melt_depth_m));
-    println!("  melt width           {}", um(&s.melt_width_m));
-    let (v, m) = (&s.max_vapor_speed_m_s, &s.max_melt_speed_m_s);
-    println!("  largest speeds       vapour {:.0}–{:.0} m/s, melt {:.2}–{:.2} m/s", v.min, v.max, m.min, m.max);
-    println!(
-        "  balances (last row)  metal {:+.1e}, vapour {:+.1e}, energy {:+.1e}",
-        s.mass_error_metal, s.mass_error_vapor, s.energy_error
-    );
-}
-
-/// The first Ctrl-C (or SIGTERM) stops the runs at their next step with a checkpoint; a
-/// second one ends the process at once.
-fn install_stop_handler() {
-    let handler = ctrlc::set_handler(|| {
-        if keyhole::run::STOP_REQUESTED.swap(true, std::sync::atomic::Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-        eprintln!("\nstopping at the next step with a checkpoint (press Ctrl-C again to quit at once)");
-    });
-    if let Err(e) = handler {
-        eprintln!("warning: Ctrl-C will end the run without a checkpoint ({e})");
-    }
+    let _ = std::io::stdout().lock().write_all(text.as_bytes());
 }
 
 /// A wall time: seconds, or a number with the unit s, m, h or d.
@@ -538,7 +540,8 @@ fn main() -> ExitCode {
             }
         }
         Command::Docs => {
-            print!("{}", reference::markdown());
+            // a closed pipe (`keyhole docs | head`) ends the output quietly
+            let _ = std::io::Write::write_all(&mut std::io::stdout().lock(), reference::markdown().as_bytes());
             ExitCode::SUCCESS
         }
     }
