@@ -231,6 +231,20 @@ fn print_stats(dir: &std::path::Path, s: &keyhole::stats::WindowStats) {
     let _ = std::io::stdout().lock().write_all(text.as_bytes());
 }
 
+/// The first Ctrl-C (or SIGTERM) stops the runs at their next step with a checkpoint; a
+/// second one ends the process at once.
+fn install_stop_handler() {
+    let handler = ctrlc::set_handler(|| {
+        if keyhole::run::STOP_REQUESTED.swap(true, std::sync::atomic::Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("\nstopping at the next step with a checkpoint (press Ctrl-C again to quit at once)");
+    });
+    if let Err(e) = handler {
+        eprintln!("warning: Ctrl-C will end the run without a checkpoint ({e})");
+    }
+}
+
 /// A wall time: seconds, or a number with the unit s, m, h or d.
 fn parse_wall_time(text: &str) -> Result<f64, String> {
     let t = text.trim();
