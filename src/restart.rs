@@ -299,7 +299,12 @@ impl Simulation {
         if let Some(e) = self.evaporation.as_mut() {
             e.load(c)?;
         }
-        let r = c.u64s("ray_stats")?;
+        // the last trace's counts (diagnostics, replaced by the next trace): a checkpoint
+        // of a keyhole that did not store them resumes with zero counts
+        let r = match c.u64s("ray_stats") {
+            Err(CheckpointError::Missing(_)) => &[0; 5],
+            other => other?,
+        };
         if r.len() != 5 {
             return Err(CheckpointError::WrongLength { name: "ray_stats".into(), expected: 5, found: r.len() });
         }

@@ -297,17 +297,22 @@ pub struct MulesReport {
     pub outflow_volume: f64,
 }
 
-/// Moves the excess of cells above their cap (`upper`, or 1) to face neighbours with room,
-/// and fills cells below 0 from neighbours with some, in proportion to the room (or the
-/// content) of each neighbour, for up to eight sweeps (each reaching one cell further);
-/// what remains out of bounds is clipped. Returns the clipped volume, m³ (positive: added).
-/// Serial over the (few) offending cells, in grid order: deterministic for any thread count.
+/// Passes the excess of cells above their cap (`upper`, or 1) on to the nearest cells with
+/// room, and fills cells below 0 from the nearest cells with some: the face neighbours first,
+/// in proportion to the room (or the content) of each, then the next layer of cells out (a
+/// search through the cells with a cap above zero, that is not through full metal), and so on,
+/// up to `REACH` cells from the offending one; what remains out of bounds is clipped. A cell
+/// takes at most its room and gives at most its content, so no transfer puts another cell
+/// out of bounds. Returns the clipped volume, m³ (positive: added). Serial over the (few)
+/// offending cells, in grid order: deterministic for any thread count.
 pub fn restore_bounds(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>) -> f64 {
     const TOL: f64 = 1e-14;
+    /// Cells searched from one offending cell before what is left of its excess is clipped.
+    const REACH: usize = 4096;
     let n = grid.n;
     let cap = |c: usize| upper.map_or(1.0, |u| u[c]).max(0.0);
     let neighbours = |ijk: [usize; 3]| {
-        let mut out = [usize::MAX; 6];
+        let mut out = [None; 6];
         for a in 0..3 {
             if n[a] == 1 {
                 continue;
@@ -321,87 +326,71 @@ pub fn restore_bounds(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>) -> 
                     }
                     q[a] = q[a].rem_euclid(n[a] as isize);
                 }
-                out[slot] = grid.idx(q[0] as usize, q[1] as usize, q[2] as usize);
+                let q = [q[0] as usize, q[1] as usize, q[2] as usize];
+                out[slot] = Some((q, grid.idx(q[0], q[1], q[2])));
             }
         }
         out
     };
-    // the first sweep scans the grid; later ones only the cells the previous one touched
-    let coords = |c: usize| {
-        let [sx, sy, sz] = grid.stride();
-        let h = grid.halo;
-        let (k, rem) = (c / sz, c % sz);
-        let (j, i) = (rem / sy, (rem % sy) / sx);
-        let ijk = [i - h, j - h, k - h];
-        debug_assert_eq!(grid.idx(ijk[0], ijk[1], ijk[2]), c);
-        ijk
-    };
-    let mut candidates: Option<Vec<usize>> = None;
-    for _sweep in 0..64 {
+    let bad: Vec<([usize; 3], usize)> = {
         let a: &[f64] = alpha;
-        let out_of_bounds = |c: usize| a[c] > cap(c) + TOL || a[c] < -TOL;
-        let bad: Vec<([usize; 3], usize)> = match &candidates {
-            None => (0..n[2])
-                .into_par_iter()
-                .flat_map_iter(|k| {
-                    let mut v = Vec::new();
-                    for j in 0..n[1] {
-                        for (i, c) in grid.row(j, k).enumerate() {
-                            if out_of_bounds(c) {
-                                v.push(([i, j, k], c));
-                            }
+        (0..n[2])
+            .into_par_iter()
+            .flat_map_iter(|k| {
+                let mut v = Vec::new();
+                for j in 0..n[1] {
+                    for (i, c) in grid.row(j, k).enumerate() {
+                        if a[c] > cap(c) + TOL || a[c] < -TOL {
+                            v.push(([i, j, k], c));
                         }
                     }
-                    v.into_iter()
-                })
-                .collect(),
-            Some(list) => list.iter().filter(|&&c| out_of_bounds(c)).map(|&c| (coords(c), c)).collect(),
-        };
-        if bad.is_empty() {
-            break;
-        }
-        let mut touched: Vec<usize> = Vec::with_capacity(7 * bad.len());
-        for (ijk, c) in bad {
-            let nbs = neighbours(ijk);
-            touched.push(c);
-            touched.extend(nbs.iter().copied().filter(|&q| q != usize::MAX));
+                }
+                v.into_iter()
+            })
+            .collect()
+    };
+    if !bad.is_empty() {
+        // the offending cell that last reached a cell (the search's visited marks)
+        let mut reached = vec![u32::MAX; alpha.len()];
+        let (mut layer, mut next) = (Vec::new(), Vec::new());
+        for (mark, (ijk, c)) in bad.into_iter().enumerate() {
+            let mark = mark as u32;
+            // (an earlier transfer may have filled an undershoot)
             let top = cap(c);
-            if alpha[c] > top {
-                // first into the room of the neighbours; what does not fit goes on in
-                // proportion to their caps (away from the metal), to be passed further on in
-                // the next sweep
-                let excess = alpha[c] - top;
-                let room: f64 = nbs.iter().filter(|&&q| q != usize::MAX).map(|&q| (cap(q) - alpha[q]).max(0.0)).sum();
-                let caps: f64 = nbs.iter().filter(|&&q| q != usize::MAX).map(|&q| cap(q)).sum();
-                let into_room = excess.min(room);
-                let onward = if caps > 0.0 { excess - into_room } else { 0.0 };
-                let shares: Vec<(usize, f64)> = nbs
-                    .iter()
-                    .filter(|&&q| q != usize::MAX)
-                    .map(|&q| {
-                        let r = if room > 0.0 { into_room * (cap(q) - alpha[q]).max(0.0) / room } else { 0.0 };
-                        let o = if caps > 0.0 { onward * cap(q) / caps } else { 0.0 };
-                        (q, r + o)
-                    })
-                    .collect();
-                for (q, add) in shares {
-                    alpha[q] += add;
-                }
-                alpha[c] -= into_room + onward;
-            } else if alpha[c] < 0.0 {
-                let have: f64 = nbs.iter().filter(|&&q| q != usize::MAX).map(|&q| alpha[q].max(0.0)).sum();
-                if have > 0.0 {
-                    let take = (-alpha[c]).min(have);
-                    for &q in nbs.iter().filter(|&&q| q != usize::MAX) {
-                        alpha[q] -= take * alpha[q].max(0.0) / have;
-                    }
-                    alpha[c] += take;
-                }
+            let over = alpha[c] > top + TOL;
+            if !over && alpha[c] >= -TOL {
+                continue;
             }
+            let mut left = if over { alpha[c] - top } else { -alpha[c] };
+            let what_it_can = |a: f64, q: usize| if over { (cap(q) - a).max(0.0) } else { a.max(0.0) };
+            reached[c] = mark;
+            layer.clear();
+            layer.push((ijk, c));
+            let mut searched = 1;
+            while left > 0.0 && !layer.is_empty() && searched < REACH {
+                next.clear();
+                for &(p, _) in &layer {
+                    for (q_ijk, q) in neighbours(p).into_iter().flatten() {
+                        if reached[q] != mark && cap(q) > 0.0 {
+                            reached[q] = mark;
+                            next.push((q_ijk, q));
+                        }
+                    }
+                }
+                searched += next.len();
+                let room: f64 = next.iter().map(|&(_, q)| what_it_can(alpha[q], q)).sum();
+                if room > 0.0 {
+                    let moved = left.min(room);
+                    for &(_, q) in &next {
+                        let share = moved * what_it_can(alpha[q], q) / room;
+                        alpha[q] += if over { share } else { -share };
+                    }
+                    left -= moved;
+                }
+                std::mem::swap(&mut layer, &mut next);
+            }
+            alpha[c] = if over { top + left } else { -left };
         }
-        touched.sort_unstable();
-        touched.dedup();
-        candidates = Some(touched);
     }
     let vol = grid.cell_volume();
     grid.par_planes_mut_sum(alpha, |k, plane| {
@@ -415,4 +404,61 @@ pub fn restore_bounds(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>) -> 
         }
         clipped
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn interior_sum(g: &Grid, f: &[f64]) -> f64 {
+        let mut s = 0.0;
+        for k in 0..g.n[2] {
+            for j in 0..g.n[1] {
+                s += g.row(j, k).map(|c| f[c]).sum::<f64>();
+            }
+        }
+        s
+    }
+
+    #[test]
+    fn an_excess_travels_through_full_cells_to_the_nearest_room() {
+        // a block of full cells with one overfull cell in a corner and room only in the far
+        // corner: the excess is passed on through the full cells (many sweeps), none clipped
+        let g = Grid::new([5, 5, 5], 1e-6, [0.0; 3], [false; 3], 2);
+        let mut alpha = g.filled(1.0);
+        let (over, room) = (g.idx(0, 0, 0), g.idx(4, 4, 4));
+        alpha[over] = 1.2;
+        alpha[room] = 0.5;
+        let before = interior_sum(&g, &alpha);
+        let clipped = restore_bounds(&g, &mut alpha, None);
+        assert_eq!(clipped, 0.0);
+        let after = interior_sum(&g, &alpha);
+        assert!((after - before).abs() < 1e-12, "volume changed by {}", after - before);
+        for k in 0..5 {
+            for j in 0..5 {
+                for c in g.row(j, k) {
+                    assert!((-1e-14..=1.0 + 1e-14).contains(&alpha[c]), "cell {c}: {}", alpha[c]);
+                }
+            }
+        }
+        assert!((alpha[room] - 0.7).abs() < 1e-12, "the room took {}", alpha[room] - 0.5);
+    }
+
+    #[test]
+    fn what_cannot_be_passed_on_is_clipped_and_counted() {
+        // an undershoot among empty cells has nowhere to take from; an overshoot under caps
+        // of zero all round has nowhere to go
+        let g = Grid::new([4, 4, 4], 1e-6, [0.0; 3], [false; 3], 2);
+        let mut alpha = g.zeros();
+        alpha[g.idx(1, 1, 1)] = -3e-6;
+        let mut cap = g.zeros();
+        let c = g.idx(3, 3, 3);
+        cap[c] = 0.1;
+        alpha[c] = 0.15;
+        let clipped = restore_bounds(&g, &mut alpha, Some(&cap));
+        let vol = g.cell_volume();
+        assert!((clipped - (3e-6 - 0.05) * vol).abs() < 1e-12 * vol, "clipped {clipped}");
+        assert_eq!(alpha[g.idx(1, 1, 1)], 0.0);
+        assert!((alpha[c] - 0.1).abs() < 1e-15);
+    }
 }
