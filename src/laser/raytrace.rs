@@ -4,6 +4,7 @@
 //! ```text
 //!   (1) beam discretisation, Eq. 12:  one ray per cell column, q_I = f_L q_I0,
 //!                                     f_L,i = max(α′_1,i − max_{j above i} α′_1,j, 0)
+//!                                     (cells with α′ ≤ 10⁻⁶ are transparent)
 //!   (2) reflection, Eqs. 7, 8, 13:    n = ∇α′_1/|∇α′_1| (into the metal), cos θ = |n · v_I|,
 //!                                     v_R = v_I − 2 (v_I · n) n,  q_R = R(θ, ε) q_I
 //!   (3) refraction, Eqs. 9, 10, 14:   ṽ_T = v_I/e − n (cos θ/e − √(1 − (1 − cos²θ)/e²)),
@@ -781,6 +782,11 @@ pub fn trace(
         let mut above_max: f64 = 0.0;
         for k in (0..nz).rev() {
             let a = metal[grid.idx(i, j, k)].clamp(0.0, 1.0);
+            // a trace of metal (α′ ≤ METAL_MIN, the mist the schemes leave in the gas) is
+            // transparent: the beam passes on to the metal below, as a reflected ray does
+            if a <= METAL_MIN {
+                continue;
+            }
             let f_l = (a - above_max).max(0.0);
             if f_l > 0.0 {
                 let z = grid.origin[2] + (k as f64 + 0.5) * h;
