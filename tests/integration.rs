@@ -1005,8 +1005,13 @@ fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
     }
     assert_eq!(a.u64s("totals").unwrap(), b.u64s("totals").unwrap());
     assert_eq!(a.u64s("evaporation.pair_cells").unwrap(), b.u64s("evaporation.pair_cells").unwrap());
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(split.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary["steps"], 397);
+    // the resumed run's summary counts the steps before the checkpoint too
+    let steps = |dir: &Path| -> u64 {
+        let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+        summary["steps"].as_u64().unwrap()
+    };
+    assert_eq!(steps(&split), steps(&full));
+    assert!(steps(&full) > 248, "{} steps", steps(&full));
 
     // a run stopped by its wall-time limit after its first step (not an output time) goes on
     // from there to the same outputs
