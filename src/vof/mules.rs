@@ -423,7 +423,7 @@ mod tests {
     #[test]
     fn an_excess_travels_through_full_cells_to_the_nearest_room() {
         // a block of full cells with one overfull cell in a corner and room only in the far
-        // corner: the excess is passed on through the full cells (many sweeps), none clipped
+        // corner: the excess is passed on through the full cells, layer by layer, none clipped
         let g = Grid::new([5, 5, 5], 1e-6, [0.0; 3], [false; 3], 2);
         let mut alpha = g.filled(1.0);
         let (over, room) = (g.idx(0, 0, 0), g.idx(4, 4, 4));
