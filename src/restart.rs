@@ -12,11 +12,13 @@
 //!   and sizes of the last two accepted steps (its first guess extrapolates them);
 //! - evaporation's last update (regions, rates, evaporation units, inner boundary): the next
 //!   step's phase and energy advection use it;
-//! - the solver totals and stage timers, so that `summary.json` covers the whole run.
+//! - the solver totals and stage timers, so that `summary.json` covers the whole run;
+//! - the grains of a `[powder]` case: the DEM engine with its contact histories and
+//!   neighbour list ([`crate::dem::checkpoint`]) and the report of the bed it started from
+//!   (a resumed run does not generate the bed again).
 //!
 //! What every step rebuilds from these (flow properties, interface cells, operators,
-//! multigrid hierarchies) is not stored. The grains of a `[powder]` case are not stored yet:
-//! such runs write no checkpoint and cannot be resumed.
+//! multigrid hierarchies) is not stored.
 
 use crate::io::checkpoint::{Checkpoint, CheckpointError, CheckpointWriter};
 use crate::simulation::Simulation;
@@ -44,8 +46,6 @@ pub enum ResumeError {
     Case(String),
     #[error("the checkpoint is at t = {time:.6e} s, at or after the case's time.end = {end:.6e} s: raise time.end to continue the run")]
     AlreadyFinished { time: f64, end: f64 },
-    #[error("{0}")]
-    Unsupported(&'static str),
 }
 
 /// The keys (dotted paths, with the values in both) where two resolved cases differ, the
@@ -108,11 +108,6 @@ fn shown(v: Option<&toml::Value>) -> String {
 }
 
 impl Simulation {
-    /// Why this simulation cannot be checkpointed, if it cannot.
-    pub fn checkpoint_unsupported(&self) -> Option<&'static str> {
-        self.dem.is_some().then_some("checkpoints do not hold the grains of a [powder] case yet: this run cannot be resumed")
-    }
-
     /// Writes the simulation's part of a checkpoint (see the module documentation).
     pub fn save_state(&self, w: &mut CheckpointWriter) {
         let g = &self.setup.grid;
@@ -194,6 +189,14 @@ impl Simulation {
         }
         if let Some(e) = &self.evaporation {
             e.save(w);
+        }
+        if let Some(d) = &self.dem {
+            d.engine.save(w);
+            let b = &d.bed;
+            let counts = [b.grains as u64, b.inserted as u64, b.not_placed as u64, b.struck_off, b.left_domain, b.steps, b.settled as u64];
+            w.u64s("dem.bed_counts", &counts);
+            w.f64s("dem.bed_values", &[b.simulated_s, b.wall_s, b.specific_kinetic_energy, b.solid_fraction, b.bed_top_m]);
+            w.u64s("dem.at_start", &[d.left_before, d.steps_before, d.particle_steps_before]);
         }
     }
 
@@ -298,6 +301,34 @@ impl Simulation {
         }
         if let Some(e) = self.evaporation.as_mut() {
             e.load(c)?;
+        }
+        if let Some(d) = self.dem.as_mut() {
+            d.engine.load(c)?;
+            let k = c.u64s("dem.bed_counts")?;
+            if k.len() != 7 || k[6] > 1 {
+                return Err(CheckpointError::Invalid { name: "dem.bed_counts".into(), what: "not the counts of a bed report".into() });
+            }
+            let v = c.f64s_of("dem.bed_values", 5)?;
+            let n = |x: u64| x as usize;
+            d.bed = crate::dem::bed::BedReport {
+                grains: n(k[0]),
+                inserted: n(k[1]),
+                not_placed: n(k[2]),
+                struck_off: k[3],
+                left_domain: k[4],
+                steps: k[5],
+                settled: k[6] == 1,
+                simulated_s: v[0],
+                wall_s: v[1],
+                specific_kinetic_energy: v[2],
+                solid_fraction: v[3],
+                bed_top_m: v[4],
+            };
+            let s = c.u64s("dem.at_start")?;
+            if s.len() != 3 {
+                return Err(CheckpointError::WrongLength { name: "dem.at_start".into(), expected: 3, found: s.len() });
+            }
+            (d.left_before, d.steps_before, d.particle_steps_before) = (s[0], s[1], s[2]);
         }
         // the last trace's counts (diagnostics, replaced by the next trace): a checkpoint
         // of a keyhole that did not store them resumes with zero counts

@@ -64,7 +64,7 @@ pub enum RunError {
     Resume { path: PathBuf, source: ResumeError },
     #[error("stopped at t = {time:.6e} s (step {step}) before the end: {reason}; {}", match .checkpoint {
         Some(p) => format!("continue with `keyhole run --out {} --resume`", p.parent().map_or_else(|| ".".into(), |d| d.display().to_string())),
-        None => "no checkpoint was written (output.checkpoint = false, or a [powder] case), so the run cannot be continued".into(),
+        None => "no checkpoint was written (output.checkpoint = false), so the run cannot be continued".into(),
     })]
     Stopped { time: f64, step: u64, reason: StopReason, checkpoint: Option<PathBuf> },
 }
@@ -237,15 +237,10 @@ fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
 }
 
 /// The checkpoint of `out` that `setup` may continue: same case up to the numerical and
-/// output controls, not yet at its end, no grains.
+/// output controls, not yet at its end.
 fn checkpoint_to_resume(setup: &Setup, out: &Path) -> Result<Checkpoint, RunError> {
     let path = out.join(CHECKPOINT);
     let fail = |source: ResumeError| RunError::Resume { path: path.clone(), source };
-    if setup.powder.is_some() {
-        return Err(fail(ResumeError::Unsupported(
-            "checkpoints do not hold the grains of a [powder] case yet, so such a run cannot be resumed",
-        )));
-    }
     let c = read_checkpoint(&path)?;
     let saved = c.text("case.resolved").map_err(|e| fail(e.into()))?;
     let differences = case_differences(saved, &resolved_case(setup)).map_err(fail)?;
@@ -311,12 +306,18 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
     }
     let wall = Instant::now();
     let log_bed = opts.progress;
-    let mut sim = Simulation::new_with_log(setup, &mut |line: &str| {
-        if log_bed {
-            eprintln!("powder bed: {line}");
-        }
-    });
-    if let (Some(d), true) = (&sim.dem, opts.progress) {
+    // a resumed run takes its grains from the checkpoint instead of generating the bed
+    let resuming = checkpoint.is_some();
+    let mut sim = if resuming {
+        Simulation::to_resume(setup)
+    } else {
+        Simulation::new_with_log(setup, &mut |line: &str| {
+            if log_bed {
+                eprintln!("powder bed: {line}");
+            }
+        })
+    };
+    if let (Some(d), true, false) = (&sim.dem, opts.progress, resuming) {
         let b = &d.bed;
         eprintln!(
             "powder bed: {} grains ({} inserted, {} struck off, {} not placed, {} left the domain), {} DEM steps, {:.3e} s simulated, {:.1} s wall, solid fraction {:.4}{}",
@@ -331,24 +332,6 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
             b.solid_fraction,
             if b.settled { "" } else { " (not settled within powder.settle_time)" }
         );
-    }
-    if let Some(d) = &sim.dem {
-        if !d.bed.settled {
-            sim.setup.warnings.push(format!(
-                "the powder bed did not settle below powder.settle_energy = {} J/kg within powder.settle_time (final {:.3e} J/kg)",
-                sim.setup.case.powder.as_ref().map_or(0.0, |p| p.settle_energy),
-                d.bed.specific_kinetic_energy
-            ));
-        }
-        if d.bed.not_placed > 0 {
-            sim.setup.warnings.push(format!("{} grains of the powder found no room when inserted", d.bed.not_placed));
-        }
-    }
-    if let (true, Some(why)) = (sim.setup.case.output.checkpoint, sim.checkpoint_unsupported()) {
-        sim.setup.warnings.push(format!("no checkpoint is written: {why}"));
-        if opts.progress {
-            eprintln!("warning: no checkpoint is written: {why}");
-        }
     }
     // fields only when a field is solved
     let fields = sim.setup.case.output.fields && sim.solves_fields();
@@ -366,7 +349,6 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         std::fs::create_dir_all(&d).map_err(io_err(&d))?;
     }
     // a resumed run reads the whole checkpoint before it writes anything
-    let resuming = checkpoint.is_some();
     let resumed = match checkpoint {
         Some(c) => {
             let path = out.join(CHECKPOINT);
@@ -384,6 +366,19 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         }
         None => None,
     };
+    // (after the checkpoint: a resumed run's bed report is the checkpoint's)
+    if let Some(d) = &sim.dem {
+        if !d.bed.settled {
+            sim.setup.warnings.push(format!(
+                "the powder bed did not settle below powder.settle_energy = {} J/kg within powder.settle_time (final {:.3e} J/kg)",
+                sim.setup.case.powder.as_ref().map_or(0.0, |p| p.settle_energy),
+                d.bed.specific_kinetic_energy
+            ));
+        }
+        if d.bed.not_placed > 0 {
+            sim.setup.warnings.push(format!("{} grains of the powder found no room when inserted", d.bed.not_placed));
+        }
+    }
     let p = out.join("metrics.csv");
     let csv = MetricsCsv::create(&p).map_err(io_err(&p))?;
     let mut outputs = Outputs {
@@ -397,14 +392,14 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         sections: Vec::new(),
         logged_limits: sim.totals.step_limits,
         log: false,
-        checkpoints: sim.setup.case.output.checkpoint && sim.checkpoint_unsupported().is_none(),
+        checkpoints: sim.setup.case.output.checkpoint,
         last_checkpoint: Instant::now(),
         wall_before: 0.0,
         wall,
         case: resolved.clone(),
     };
     if let Some(r) = resumed {
-        outputs.resume(r)?;
+        outputs.resume(r, grains)?;
         if opts.progress {
             eprintln!(
                 "resuming from {} at t = {:.3} µs (step {}, output {}), {:.1} s of wall time before; outputs every {:.3} µs to {:.3} µs",
@@ -819,9 +814,9 @@ impl Outputs {
         w
     }
 
-    /// Takes up the outputs of a checkpoint: `metrics.csv` and `fields.pvd` are rewritten
+    /// Takes up the outputs of a checkpoint: `metrics.csv`, `fields.pvd` and `particles.pvd` are rewritten
     /// with its rows, and the frames a stopped run wrote after the checkpoint are removed.
-    fn resume(&mut self, r: ResumedOutputs) -> Result<(), RunError> {
+    fn resume(&mut self, r: ResumedOutputs, grains: bool) -> Result<(), RunError> {
         let csv_path = self.out.join("metrics.csv");
         for row in &r.rows {
             self.csv.push(row).map_err(io_err(&csv_path))?;
@@ -832,7 +827,13 @@ impl Outputs {
             let pp = self.out.join("fields.pvd");
             self.pvd.write().map_err(io_err(&pp))?;
         }
-        for (dir, prefix) in [("fields", "fields_"), ("rays", "rays_")] {
+        if grains {
+            let list = r.rows.iter().enumerate().map(|(i, row)| (row.time_s, format!("particles/particles_{i:04}.vtp"))).collect();
+            self.ppvd = Collection::with_frames(self.out.join("particles.pvd"), list);
+            let pp = self.out.join("particles.pvd");
+            self.ppvd.write().map_err(io_err(&pp))?;
+        }
+        for (dir, prefix) in [("fields", "fields_"), ("rays", "rays_"), ("particles", "particles_")] {
             let d = self.out.join(dir);
             remove_frames_from(&d, prefix, r.rows.len()).map_err(io_err(&d))?;
         }

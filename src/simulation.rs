@@ -442,6 +442,17 @@ impl Simulation {
 
     /// As [`Simulation::new`], reporting the powder-bed generation to `log`.
     pub fn new_with_log(setup: Setup, log: &mut dyn FnMut(&str)) -> Simulation {
+        Self::build(setup, Some(log))
+    }
+
+    /// As [`Simulation::new`] without generating the powder bed: the engine of a `[powder]`
+    /// case starts empty, for [`Simulation::load_state`] to fill from a checkpoint.
+    pub fn to_resume(setup: Setup) -> Simulation {
+        Self::build(setup, None)
+    }
+
+    /// The bed is generated (reporting to `log`) unless `log` is `None`.
+    fn build(setup: Setup, mut log: Option<&mut dyn FnMut(&str)>) -> Simulation {
         let c = &setup.case;
         let tmax = crate::case::TABLE_T_MAX;
         let tables = Tables {
@@ -479,7 +490,10 @@ impl Simulation {
         state.budget.initial = state.total_enthalpy(&setup.grid);
         let dem = setup.powder.as_ref().map(|spec| {
             // one material and at most eight walls: the engine cannot refuse a validated spec
-            let (engine, bed) = crate::dem::bed::generate(spec, &mut *log).expect("a validated powder spec builds");
+            let (engine, bed) = match log.as_mut() {
+                Some(log) => crate::dem::bed::generate(spec, &mut **log).expect("a validated powder spec builds"),
+                None => (crate::dem::bed::engine(spec).expect("a validated powder spec builds"), Default::default()),
+            };
             DemState {
                 left_before: engine.stats.left_domain,
                 steps_before: engine.stats.steps,

@@ -538,6 +538,55 @@ fn a_dem_only_rain_run_writes_grains_metrics_and_summary() {
 }
 
 #[test]
+fn a_resumed_powder_run_repeats_the_uninterrupted_one_bit_for_bit() {
+    use keyhole::io::checkpoint::Checkpoint;
+    let d = scratch("powder-restart");
+    let full_case = write_case(&d, "full.toml", RAIN);
+    let short_case = write_case(&d, "short.toml", &RAIN.replace("end = 2e-4", "end = 1e-4"));
+    let (full, split) = (d.join("full"), d.join("split"));
+    for (case, out) in [(&full_case, &full), (&short_case, &split)] {
+        let run = keyhole().arg("run").arg(case).arg("--out").arg(out).args(["--threads", "1", "-q"]).output().unwrap();
+        assert_eq!(run.status.code(), Some(0), "{}", String::from_utf8_lossy(&run.stderr));
+    }
+    let short = Checkpoint::read(&split.join("checkpoint.bin")).unwrap();
+    let contacts = short.u64s("dem.list.nbr").unwrap().iter().filter(|&&j| j >> 31 == 1).count();
+    assert!(contacts > 50, "the checkpoint must hold contact histories: {contacts} pairs in contact");
+    // a grains frame a stopped run might have left beyond the checkpoint goes
+    std::fs::copy(split.join("particles/particles_0001.vtp"), split.join("particles/particles_0004.vtp")).unwrap();
+    let run = keyhole().arg("run").arg(&full_case).arg("--out").arg(&split).args(["--threads", "1", "--resume"]).output().unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(0), "{err}");
+    assert!(err.contains("resuming from") && !err.contains("powder bed:"), "the bed is the checkpoint's, not generated again: {err}");
+    assert!(!split.join("particles/particles_0004.vtp").exists());
+    // the metrics, every grains frame, the final grains and the bed report are the uninterrupted run's
+    for name in ["metrics.csv", "particles.pvd", "particles.csv"] {
+        assert_eq!(std::fs::read_to_string(full.join(name)).unwrap(), std::fs::read_to_string(split.join(name)).unwrap(), "{name} differs");
+    }
+    for i in 0..3 {
+        let name = format!("particles/particles_{i:04}.vtp");
+        assert!(std::fs::read(full.join(&name)).unwrap() == std::fs::read(split.join(&name)).unwrap(), "{name} differs");
+    }
+    let (a, b) = (Checkpoint::read(&full.join("checkpoint.bin")).unwrap(), Checkpoint::read(&split.join("checkpoint.bin")).unwrap());
+    for name in ["dem.pos", "dem.vel", "dem.omega", "dem.list.shear", "dem.wall_shear", "dem.clock"] {
+        let (x, y) = (a.f64s(name).unwrap(), b.f64s(name).unwrap());
+        assert!(x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()), "{name} differs");
+    }
+    assert_eq!(a.u64s("dem.counters").unwrap(), b.u64s("dem.counters").unwrap());
+    let summary =
+        |dir: &Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap() };
+    let (mut sa, mut sb) = (summary(&full), summary(&split));
+    // (the bed's wall time is that of the run that generated it: the short one here)
+    for p in [&mut sa, &mut sb] {
+        p["powder"]["bed"].as_object_mut().unwrap().remove("wall_s");
+    }
+    for key in ["bed", "grains_final", "removed", "dem_steps", "final_kinetic_energy_j", "final_solid_fraction"] {
+        assert_eq!(sa["powder"][key], sb["powder"][key], "summary powder.{key} differs");
+    }
+    assert!(sa["powder"]["bed"]["grains"].as_u64().unwrap() > 50);
+    assert_eq!(sa["steps"], sb["steps"]);
+}
+
+#[test]
 fn spreading_pushes_the_heap_over_the_plate_and_counts_grains_leaving_the_domain() {
     let text = r#"title = "CI spread"
 [domain]

@@ -22,6 +22,7 @@
 //! the domain are removed at the next list build and counted.
 
 pub mod bed;
+pub mod checkpoint;
 pub mod contact;
 pub mod measure;
 pub mod neighbor;
