@@ -270,6 +270,35 @@ pub fn evaporative_flux_and_slope(t: f64, p0: f64, lv: f64, m: f64, t_lv: f64) -
     (q, q * (lv * m / (GAS_CONSTANT * t * t) - 0.5 / t))
 }
 
+/// How a cell lets a phase out in the energy advection ([`ThermalSolver::advect`]).
+enum Leaving {
+    /// None of the phase leaves the cell.
+    Nothing,
+    /// At the cell's own enthalpy, J/m³.
+    Own(f64),
+    /// The phase flows through the cell: in part with what its upstream cells let out.
+    Through(ThroughForm),
+}
+
+/// The enthalpy a flow-through cell lets its phase out with, as a linear form in what its
+/// upstream cells let out: constant + Σ weight × value(upstream cell), J/m³.
+#[derive(Clone, Copy, Debug)]
+struct ThroughForm {
+    /// J/m³.
+    constant: f64,
+    /// (weight, upstream cell) for the first `count` entries; the weights are dimensionless.
+    upstream: [(f64, usize); 6],
+    count: usize,
+}
+
+impl ThroughForm {
+    /// The form's value given what each upstream cell lets out (`value(cell)`, J/m³).
+    #[inline]
+    fn value(&self, value: impl Fn(usize) -> f64) -> f64 {
+        self.upstream[..self.count].iter().fold(self.constant, |v, &(w, up)| v + w * value(up))
+    }
+}
+
 /// Most sweeps over the cells on a loop of flow-through cells; they stop once no value changes
 /// by more than 1e-12 (relative).
 const LOOP_SWEEPS: usize = 200;
@@ -602,9 +631,9 @@ impl ThermalSolver {
             list.into_iter().take(count)
         };
         let vol = g.cell_volume();
-        // (energy per volume leaving cell c as phase p, given the upstream cells' values
-        // `upstream(cell, T)`), and whether the phase flows through c
-        let leaving_value = |c: usize, ijk: [usize; 3], p: usize, upstream: &dyn Fn(usize, f64) -> f64| -> (f64, bool) {
+        // How cell c lets phase p out: not at all, at its own enthalpy, or (flowing through)
+        // as a linear form in what its upstream cells let out.
+        let leaving_value = |c: usize, ijk: [usize; 3], p: usize| -> Leaving {
             let held = match p {
                 0 => before.0[c],
                 1 => before.1[c] + formed[0][c],
@@ -619,7 +648,7 @@ impl ThermalSolver {
                 inflow += lo.max(0.0) + (-hi).max(0.0);
             }
             if out == 0.0 {
-                return (0.0, false); // nothing of phase p leaves c: the value is never read
+                return Leaving::Nothing; // nothing of phase p leaves c: the value is never read
             }
             let own = if p == 1 && formed[0][c] > 0.0 {
                 // what the cell held at its temperature and what formed at the source's
@@ -630,20 +659,30 @@ impl ThermalSolver {
             };
             let content = held.max(0.0) * vol;
             if out <= content || inflow == 0.0 {
-                return (own, false);
+                return Leaving::Own(own);
             }
-            // flow-through: the mean enthalpy of what came in
-            let mut e_in = 0.0;
+            // flow-through: what it held and what passes beyond the inflow leave at its own
+            // enthalpy, the rest with the mean enthalpy of what came in,
+            //   value = [(out − passing) own + passing/inflow Σ_k V_k e_k] / out
+            let passing = (out - content).min(inflow);
+            // (each factor at most one: the volumes may be tiny, their products underflow)
+            let share = passing / out;
+            let mut form = ThroughForm { constant: own * (out - passing) / out, upstream: [(0.0, 0); 6], count: 0 };
             for (volume, source) in inflow_sources(c, ijk, p) {
-                e_in += volume * source.map_or_else(|| tables[p].energy(inflow_temperature), |up| upstream(up, t_ro[up]));
+                match source {
+                    Some(up) => {
+                        form.upstream[form.count] = (share * (volume / inflow), up);
+                        form.count += 1;
+                    }
+                    None => form.constant += share * (volume / inflow) * tables[p].energy(inflow_temperature),
+                }
             }
-            let through = (out - content).min(inflow);
-            ((content * own + through * (e_in / inflow) + (out - content - through) * own) / out, true)
+            Leaving::Through(form)
         };
         {
             let ptrs = [SharedMut(leaving[0].as_mut_ptr()), SharedMut(leaving[1].as_mut_ptr()), SharedMut(leaving[2].as_mut_ptr())];
             // first estimate: upstream cells let their phase out at their own temperature
-            let through: Vec<Vec<(usize, [usize; 3], usize)>> = (0..n[2])
+            let through: Vec<Vec<(usize, [usize; 3], usize, ThroughForm)>> = (0..n[2])
                 .into_par_iter()
                 .map(|k| {
                     let mut list = Vec::new();
@@ -652,30 +691,32 @@ impl ThermalSolver {
                         for c in row.clone() {
                             let ijk = [c - row.start, j, k];
                             for p in 0..3 {
-                                let (value, passes) = leaving_value(c, ijk, p, &|_, t| tables[p].energy(t));
+                                let value = match leaving_value(c, ijk, p) {
+                                    Leaving::Nothing => 0.0,
+                                    Leaving::Own(own) => own,
+                                    Leaving::Through(form) => {
+                                        list.push((c, ijk, p, form));
+                                        form.value(|up| tables[p].energy(t_ro[up]))
+                                    }
+                                };
                                 // SAFETY: plane k of each array is written by this task only.
                                 unsafe { *ptrs[p].at(c) = value };
-                                if passes {
-                                    list.push((c, ijk, p));
-                                }
                             }
                         }
                     }
                     list
                 })
                 .collect();
-            let through: Vec<(usize, [usize; 3], usize)> = through.into_iter().flatten().collect();
+            let (through, forms): (Vec<(usize, [usize; 3], usize)>, Vec<ThroughForm>) =
+                through.into_iter().flatten().map(|(c, ijk, p, form)| ((c, ijk, p), form)).unzip();
             // then the flow-through cells take what their upstream cells actually let out:
             // in the order of the flow (each cell after the flow-through cells upstream of
             // it, exact along chains of any length), then, for cells on a loop of
             // flow-through cells, swept until the values settle
             settle_flow_through(
                 &through,
-                |i| inflow_sources(through[i].0, through[i].1, through[i].2).filter_map(|(_, up)| up),
-                |i, leaving_now: &[Vec<f64>; 3]| {
-                    let (c, ijk, p) = through[i];
-                    leaving_value(c, ijk, p, &|up, _| leaving_now[p][up]).0
-                },
+                |i| forms[i].upstream[..forms[i].count].iter().map(|u| u.1),
+                |i, leaving_now: &[Vec<f64>; 3]| forms[i].value(|up| leaving_now[through[i].2][up]),
                 leaving,
             );
             for l in leaving.iter_mut() {
@@ -1347,7 +1388,7 @@ mod tests {
     fn a_mist_flowing_through_a_long_chain_takes_its_own_enthalpy_either_way() {
         use crate::materials::{argon, ti6al4v, ti6al4v_vapor};
         let n = 40;
-        let (h, dt, mist) = (10e-6, 1e-9, 1e-4);
+        let (h, dt) = (10e-6, 1e-9);
         let g = Grid::new([n, 1, 1], h, [0.0; 3], [false, true, true], 2);
         let vol = g.cell_volume();
         let tmax = crate::case::TABLE_T_MAX;
@@ -1373,7 +1414,7 @@ mod tests {
         };
         // cell of the q-th place along the flow, and the face (low face of a cell) between
         // places q and q + 1 with the sign of +axis along the flow
-        let run = |forward: bool| -> (Vec<f64>, Vec<f64>) {
+        let run = |forward: bool, mist: f64| -> (Vec<f64>, Vec<f64>) {
             let cell = |q: usize| g.idx(if forward { q } else { n - 1 - q }, 0, 0);
             let face = |q: usize| if forward { (cell(q + 1), 1.0) } else { (cell(q), -1.0) };
             let before_metal: Vec<f64> = {
@@ -1433,13 +1474,17 @@ mod tests {
             let got: Vec<f64> = (0..n - 1).map(|q| enthalpy[cell(q)]).collect();
             ((0..n).map(|q| temperature[cell(q)]).collect(), expected.iter().zip(&got).map(|(e, g)| (g - e) / e).collect())
         };
-        let (with, err_with) = run(true);
-        let (against, err_against) = run(false);
-        for (q, (a, b)) in with.iter().zip(&against).enumerate() {
-            assert!((a - b).abs() < 1e-9, "place {q}: {a} K with the memory order, {b} K against it");
-        }
-        for (q, e) in err_with.iter().chain(&err_against).enumerate() {
-            assert!(e.abs() < 1e-12, "place {}: enthalpy off by {e:e} (relative)", q % (n - 1));
+        // a mist of 1e-4, and a trace of 1e-160 whose face volumes (1e-175 m³) square to
+        // nothing in double precision (a product of two once gave an infinite enthalpy)
+        for mist in [1e-4, 1e-160] {
+            let (with, err_with) = run(true, mist);
+            let (against, err_against) = run(false, mist);
+            for (q, (a, b)) in with.iter().zip(&against).enumerate() {
+                assert!((a - b).abs() < 1e-9, "mist {mist:e}, place {q}: {a} K with the memory order, {b} K against it");
+            }
+            for (q, e) in err_with.iter().chain(&err_against).enumerate() {
+                assert!(e.abs() < 1e-12, "mist {mist:e}, place {}: enthalpy off by {e:e} (relative)", q % (n - 1));
+            }
         }
     }
 
