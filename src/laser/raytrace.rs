@@ -617,25 +617,33 @@ impl Tracer<'_> {
         }
     }
 
-    /// Traces one ray of power `p0` (W) entering cell `start` along `v0` (steps 2–5). Returns
-    /// (escaped, residual) power; deposits go to `out`.
+    /// Traces one ray of power `p0` (W) entering cell `start` along `v0` (steps 2–5), until
+    /// what is reflected falls below `laser.reflection_threshold` of its first power (step 5).
+    /// A ray launched with less than that share of `p_column` (W), the power of the beam's
+    /// column it was launched in (Eq. 12 splits a column's power among its cells: `p0` ≤
+    /// `p_column`), is held to the column's threshold instead: it is not followed beyond its
+    /// first incidence. Such rays are launched in the gas's metal mist (α′ of 10⁻⁶ to 10⁻²
+    /// over the metal); in the 5 µm keyhole of case VI they carried 0.15 % of the beam's power
+    /// and made 87 % of the incidences. Returns (escaped, residual) power; deposits go to `out`.
     ///
     /// A reflected ray that crosses thin cells (March::Thin) is split as Eq. 12 splits the
     /// beam over a column: the k-th thin cell intercepts max(α′_k − max_{j<k} α′_j, 0) of the
     /// reflected power, and the surface the ray then meets takes what is left, 1 − max_j α′_j.
-    /// Every piece is followed like a ray of its own (to the threshold of `p0`).
+    /// Every piece is followed like a ray of its own (to the same threshold).
     #[allow(clippy::too_many_arguments)]
     fn trace_ray(
         &self,
         start: [isize; 3],
         v0: [f64; 3],
         p0: f64,
+        p_column: f64,
         stats: &mut RayStats,
         scratch: &mut Scratch,
         out: &mut Vec<(usize, f64)>,
         mut segments: Option<&mut Vec<Segment>>,
     ) -> (f64, f64) {
         let h = self.grid.cell;
+        let threshold = self.optics.threshold * if p0 >= self.optics.threshold * p_column { p0 } else { p_column };
         let center = |c: [isize; 3]| [0, 1, 2].map(|a| self.grid.origin[a] + (c[a] as f64 + 0.5) * h);
         let (mut escaped, mut residual) = (0.0, 0.0);
         let mut pieces = std::mem::take(&mut scratch.pieces);
@@ -667,7 +675,7 @@ impl Tracer<'_> {
             self.penetrate(cell, v_t, q_t, scratch, out);
             // Eq. 8
             let v_r = normalized([v[0] - 2.0 * cos_theta * n[0], v[1] - 2.0 * cos_theta * n[1], v[2] - 2.0 * cos_theta * n[2]]);
-            if !(q_r >= self.optics.threshold * p0) {
+            if !(q_r >= threshold) {
                 residual += q_r.max(0.0);
                 continue;
             }
@@ -791,7 +799,8 @@ pub fn trace(
             if f_l > 0.0 {
                 let z = grid.origin[2] + (k as f64 + 0.5) * h;
                 // Eq. 12: q_I = f_L q_I0, here as power (W) = q_I ΔL³
-                let p = f_l * state.power * fp.share(grid, i, j, beam.radius_at(z));
+                let p_column = state.power * fp.share(grid, i, j, beam.radius_at(z));
+                let p = f_l * p_column;
                 if p > 0.0 {
                     stats.rays += 1;
                     incident += p;
@@ -803,6 +812,7 @@ pub fn trace(
                         [i as isize, j as isize, k as isize],
                         [0.0, 0.0, -1.0],
                         p,
+                        p_column,
                         &mut stats,
                         scratch,
                         &mut out,
@@ -973,7 +983,7 @@ mod tests {
         // the whole trace: normal incidence on the plate, the reflection goes straight up
         let (mut stats, mut scratch, mut out) = (RayStats::default(), Scratch::default(), Vec::new());
         let p0 = 1.0;
-        let (escaped, residual) = tracer.trace_ray([5, 5, 2], [0.0, 0.0, -1.0], p0, &mut stats, &mut scratch, &mut out, None);
+        let (escaped, residual) = tracer.trace_ray([5, 5, 2], [0.0, 0.0, -1.0], p0, p0, &mut stats, &mut scratch, &mut out, None);
         let absorbed: f64 = out.iter().map(|&(_, q)| q).sum();
         let direct = fresnel_absorptivity(1.0, 0.2) * p0;
         let q_r = p0 - direct;
