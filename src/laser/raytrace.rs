@@ -1079,6 +1079,38 @@ mod tests {
         (g, a)
     }
 
+    /// A beam ray launched with less than the threshold of its column's power is not
+    /// followed beyond its first incidence (its reflection is residual); with its own first
+    /// power as the reference it is followed on, as a ray of a whole column is.
+    #[test]
+    fn a_ray_below_its_columns_threshold_stops_at_its_first_incidence() {
+        let (g, a) = tilted_keyhole(24, -60e-6);
+        let tracer = Tracer::new(&g, &a, &optics());
+        let (mut followed, mut held) = (0, 0);
+        for i in 4..28 {
+            // the column's first cell with metal, as the beam launches it
+            let j = 12;
+            let Some(k) = (0..36).rev().find(|&k| a[g.idx(i, j, k)] > METAL_MIN) else { continue };
+            let start = [i as isize, j as isize, k as isize];
+            let trace = |p0: f64, p_column: f64| {
+                let (mut stats, mut scratch, mut out) = (RayStats::default(), Scratch::default(), Vec::new());
+                let (escaped, residual) = tracer.trace_ray(start, [0.0, 0.0, -1.0], p0, p_column, &mut stats, &mut scratch, &mut out, None);
+                let absorbed: f64 = out.iter().map(|&(_, q)| q).sum();
+                assert!((absorbed + escaped + residual - p0).abs() < 1e-15, "column {i}: the power does not balance");
+                (stats.hits, absorbed, residual)
+            };
+            let (hits_own, ..) = trace(0.005, 0.005);
+            let (hits_column, absorbed, residual) = trace(0.005, 1.0);
+            assert_eq!(hits_column, 1, "column {i}");
+            assert!((absorbed + residual - 0.005).abs() < 1e-15, "column {i}: what is not absorbed is residual");
+            if hits_own > 1 {
+                followed += 1;
+            }
+            held += 1;
+        }
+        assert!(held > 10 && followed > 3, "{held} columns traced, {followed} with reflections met again");
+    }
+
     /// A symmetry face is a mirror for rays and for the energy cuboid: half of a keyhole
     /// symmetric about y = 0, traced with the symmetry face y_min, receives the same heat
     /// as that half of the whole keyhole (to round-off) and half its power; the same half
