@@ -1010,6 +1010,7 @@ fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
     assert_eq!(rc, 0, "{err}");
     let short = Checkpoint::read(&split.join("checkpoint.bin")).unwrap();
     assert!(!short.u64s("evaporation.pair_cells").unwrap().is_empty(), "the checkpoint must be taken while metal evaporates");
+    let short_steps = short.u64("clock.step").unwrap();
     // a frame a stopped run might have left beyond the checkpoint goes
     std::fs::copy(split.join("fields/fields_0004.vti"), split.join("fields/fields_0009.vti")).unwrap();
 
@@ -1025,7 +1026,7 @@ fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
 
     let (rc, err) = run_cli(&[&os(&full_case), "--out".as_ref(), &os(&split), "--threads".as_ref(), "1".as_ref(), "--resume".as_ref()]);
     assert_eq!(rc, 0, "{err}");
-    assert!(err.contains("resuming from") && err.contains("t = 7.629 µs (step 248"), "{err}");
+    assert!(err.contains("resuming from") && err.contains(&format!("t = 7.629 µs (step {short_steps},")), "{err}");
     assert!(!split.join("fields/fields_0009.vti").exists());
 
     // the metrics, every field frame and the state at the end are those of the run that never stopped
@@ -1060,7 +1061,7 @@ fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
         summary["steps"].as_u64().unwrap()
     };
     assert_eq!(steps(&split), steps(&full));
-    assert!(steps(&full) > 248, "{} steps", steps(&full));
+    assert!(steps(&full) > short_steps && short_steps > 100, "{} steps, {short_steps} to the checkpoint", steps(&full));
 
     // a run stopped by its wall-time limit after its first step (not an output time) goes on
     // from there to the same outputs
