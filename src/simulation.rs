@@ -99,6 +99,14 @@ impl MovingFields {
     }
 }
 
+/// Where a `[powder]` case's grains come from when a simulation is built.
+enum BedStart<'a> {
+    /// Generated from the case (progress lines to the callback).
+    Generate(&'a mut dyn FnMut(&str)),
+    /// Filled in later from a checkpoint ([`Simulation::load_state`]): the engine starts empty.
+    FromCheckpoint,
+}
+
 /// The DEM part of a run: the engine, the report of the bed it started from, its step.
 pub struct DemState {
     pub engine: crate::dem::Dem,
@@ -442,17 +450,16 @@ impl Simulation {
 
     /// As [`Simulation::new`], reporting the powder-bed generation to `log`.
     pub fn new_with_log(setup: Setup, log: &mut dyn FnMut(&str)) -> Simulation {
-        Self::build(setup, Some(log))
+        Self::build(setup, BedStart::Generate(log))
     }
 
     /// As [`Simulation::new`] without generating the powder bed: the engine of a `[powder]`
     /// case starts empty, for [`Simulation::load_state`] to fill from a checkpoint.
     pub fn to_resume(setup: Setup) -> Simulation {
-        Self::build(setup, None)
+        Self::build(setup, BedStart::FromCheckpoint)
     }
 
-    /// The bed is generated (reporting to `log`) unless `log` is `None`.
-    fn build(setup: Setup, mut log: Option<&mut dyn FnMut(&str)>) -> Simulation {
+    fn build(setup: Setup, mut bed_start: BedStart) -> Simulation {
         let c = &setup.case;
         let tmax = crate::case::TABLE_T_MAX;
         let tables = Tables {
@@ -490,9 +497,9 @@ impl Simulation {
         state.budget.initial = state.total_enthalpy(&setup.grid);
         let dem = setup.powder.as_ref().map(|spec| {
             // one material and at most eight walls: the engine cannot refuse a validated spec
-            let (engine, bed) = match log.as_mut() {
-                Some(log) => crate::dem::bed::generate(spec, &mut **log).expect("a validated powder spec builds"),
-                None => (crate::dem::bed::engine(spec).expect("a validated powder spec builds"), Default::default()),
+            let (engine, bed) = match &mut bed_start {
+                BedStart::Generate(log) => crate::dem::bed::generate(spec, &mut **log).expect("a validated powder spec builds"),
+                BedStart::FromCheckpoint => (crate::dem::bed::engine(spec).expect("a validated powder spec builds"), Default::default()),
             };
             DemState {
                 left_before: engine.stats.left_domain,
