@@ -177,7 +177,7 @@ impl FlowSolver {
             curvature: grid.zeros(),
             force: [grid.zeros(), grid.zeros(), grid.zeros()],
             p_op: Stencil7::zeros(&pg),
-            p_mg: Multigrid::new(&pg, MultigridParams::default()),
+            p_mg: Multigrid::new(&pg, MultigridParams::pressure()),
             p_pcg: Pcg::new(&pg),
             p_rhs: grid.zeros(),
             comps,
@@ -688,7 +688,9 @@ impl FlowSolver {
             if !g.periodic[b] {
                 x = x.clamp(-1.0, n[b] as f64 + 1.0);
             }
-            let f = x.floor();
+            // floor: truncation where x ≥ 0 (the common case; without SSE4.1 f64::floor
+            // is a library call)
+            let f = if x >= 0.0 { (x as isize) as f64 } else { x.floor() };
             base[b] = f as isize;
             w[b] = x - f;
         }
@@ -700,6 +702,26 @@ impl FlowSolver {
         });
         let va = &vel[a];
         let mut value = 0.0;
+        if interior {
+            // the corners by their linear index: base, plus the stride of each axis taken
+            let first = g.idx_signed(base[0], base[1], base[2]);
+            for corner in 0..8usize {
+                let mut at = first;
+                let mut weight = 1.0;
+                for b in 0..3 {
+                    if (corner >> b) & 1 == 1 {
+                        weight *= w[b];
+                        at += s[b];
+                    } else {
+                        weight *= 1.0 - w[b];
+                    }
+                }
+                if weight != 0.0 {
+                    value += weight * va[at];
+                }
+            }
+            return value;
+        }
         for corner in 0..8usize {
             let mut at = base;
             let mut weight = 1.0;
@@ -712,8 +734,7 @@ impl FlowSolver {
                 }
             }
             if weight != 0.0 {
-                let u = if interior { va[g.idx_signed(at[0], at[1], at[2])] } else { self.face_value(vel, a, at) };
-                value += weight * u;
+                value += weight * self.face_value(vel, a, at);
             }
         }
         value
@@ -793,15 +814,19 @@ impl FlowSolver {
                                 continue;
                             }
                             let sb = s[b];
-                            let ub = if b == a {
-                                u
-                            } else {
-                                let vb = &vel[b];
-                                0.25 * (vb[l] + vb[fc] + vb[l + sb] + vb[fc + sb])
-                            };
-                            if ub != 0.0 {
-                                let un = if ub > 0.0 { va[fc - sb] } else { va[fc + sb] };
-                                adv += ub * if ub > 0.0 { u - un } else { un - u } / h;
+                            if !this.params.semi_lagrangian {
+                                // first-order upwind (uⁿ·∇)uⁿ (the semi-Lagrangian carry
+                                // below needs none of it)
+                                let ub = if b == a {
+                                    u
+                                } else {
+                                    let vb = &vel[b];
+                                    0.25 * (vb[l] + vb[fc] + vb[l + sb] + vb[fc + sb])
+                                };
+                                if ub != 0.0 {
+                                    let un = if ub > 0.0 { va[fc - sb] } else { va[fc + sb] };
+                                    adv += ub * if ub > 0.0 { u - un } else { un - u } / h;
+                                }
                             }
                             // viscous coupling to the low neighbour along b (Eq. 20: ∇·(μ∇u)),
                             // stored on this cell's low side

@@ -308,6 +308,67 @@ mod tests {
         assert!(rr <= 1.01e-10 * stats.initial_residual, "true residual {rr} vs {stats:?}");
     }
 
+    /// The pressure cycle ([`MultigridParams::pressure`]) on the shape of a track's half
+    /// domain (64 × 12 × 24 cells: the first levels coarsen only x and z): a pressure
+    /// operator Δt/ρ with metal (ρ = 4000) under a light gas (ρ = 0.4, a density ratio of
+    /// 10⁴) with a keyhole-like dent, open at the top. It must converge to 1e-10 in at most
+    /// two thirds of the default cycle's iterations, to the same solution.
+    #[test]
+    fn the_pressure_cycle_pays_on_an_elongated_domain() {
+        let n = [64, 12, 24];
+        let grid = Grid::new(n, 1.0, [0.0; 3], [false; 3], 1);
+        let rho = |i: usize, j: usize, k: usize| {
+            let dent = (i as f64 - 20.0).hypot(j as f64) < 5.0 && k > 8;
+            if k < 16 && !dent {
+                4000.0
+            } else {
+                0.4
+            }
+        };
+        let mut op = Stencil7::zeros(&grid);
+        let mut b = grid.zeros();
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    let c = grid.idx(i, j, k);
+                    let coef = |r: f64| (2.0 / (rho(i, j, k) + r)) as f32;
+                    if i > 0 {
+                        op.cx[c] = coef(rho(i - 1, j, k));
+                    }
+                    if j > 0 {
+                        op.cy[c] = coef(rho(i, j - 1, k));
+                    }
+                    if k > 0 {
+                        op.cz[c] = coef(rho(i, j, k - 1));
+                    }
+                    if k == n[2] - 1 {
+                        op.diag[c] = (2.0 / rho(i, j, k)) as f32; // open top: p = 0 at the face
+                    }
+                    b[c] = ((i * 7 + j * 3 + k * 5) % 11) as f64 - 5.0;
+                }
+            }
+        }
+        op.finish(&grid);
+        let tol = Tolerance { relative: 1e-10, absolute: 0.0, max_iterations: 200 };
+        let solve = |params: MultigridParams| {
+            let mut mg = Multigrid::new(&grid, params);
+            mg.setup(&grid, &op);
+            let mut x = grid.zeros();
+            let stats = Pcg::new(&grid).solve(&grid, &op, &mut mg, &Serial, &b, &mut x, tol);
+            assert!(stats.converged, "{stats:?}");
+            (stats.iterations, x)
+        };
+        let (default_iterations, x_default) = solve(MultigridParams::default());
+        let (pressure_iterations, x_pressure) = solve(MultigridParams::pressure());
+        assert!(
+            3 * pressure_iterations <= 2 * default_iterations,
+            "pressure cycle {pressure_iterations} against the default's {default_iterations}"
+        );
+        let scale = x_default.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let worst = x_default.iter().zip(&x_pressure).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(worst <= 1e-6 * scale, "solutions differ by {worst} (scale {scale})");
+    }
+
     /// A solve of a non-finite right-hand side fails at once and leaves the solver usable: the
     /// next solve with the same scratch vectors converges to the same x as a fresh solver's
     /// (a stale non-finite search direction once stopped every later solve at its first

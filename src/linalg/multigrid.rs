@@ -51,6 +51,21 @@ impl Default for MultigridParams {
     }
 }
 
+impl MultigridParams {
+    /// The cycle of the pressure equation: the default's two sweeps on the finest level,
+    /// six on each coarse level. The pressure operator's coefficients Δt/ρ jump by the
+    /// density ratio (10⁴ metal–vapour) across the interface, and on the flat, elongated
+    /// domains of a track (say 140 × 30 × 60 cells) the first levels coarsen only the long
+    /// axes: the coarse operators are then anisotropic, where a point smoother needs more
+    /// sweeps. Those levels hold an eighth of the cells or fewer, so the extra sweeps cost
+    /// some 40 % more per cycle and halve the iterations (a case VI keyhole at 5 µm: 21.4
+    /// → 10.2 per step; at 10 µm 15.7 → 7.8; a falling drop in a 64³ box 8.2 → 7.2;
+    /// docs/performance.md).
+    pub fn pressure() -> Self {
+        MultigridParams { pre_sweeps: 6, post_sweeps: 6, fine_sweeps: Some(2), ..Default::default() }
+    }
+}
+
 /// One coarse level.
 struct Level {
     grid: Grid,
