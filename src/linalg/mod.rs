@@ -309,7 +309,7 @@ mod tests {
     }
 
     /// The pressure cycle ([`MultigridParams::pressure`]) on the shape of a track's half
-    /// domain (64 × 12 × 24 cells: the first levels coarsen only x and z): a pressure
+    /// domain (64 × 12 × 24 cells: the first level coarsens only x, the second x and z): a pressure
     /// operator Δt/ρ with metal (ρ = 4000) under a light gas (ρ = 0.4, a density ratio of
     /// 10⁴) with a keyhole-like dent, open at the top. It must converge to 1e-10 in at most
     /// two thirds of the default cycle's iterations, to the same solution.

@@ -56,9 +56,10 @@ impl MultigridParams {
     /// six on each coarse level. The pressure operator's coefficients Δt/ρ jump by the
     /// density ratio (10⁴ metal–vapour) across the interface, and on the flat, elongated
     /// domains of a track (say 140 × 30 × 60 cells) the first levels coarsen only the long
-    /// axes: the coarse operators are then anisotropic, where a point smoother needs more
-    /// sweeps. Those levels hold an eighth of the cells or fewer, so the extra sweeps cost
-    /// some 40 % more per cycle and halve the iterations (a case VI keyhole at 5 µm: 21.4
+    /// axes (70 × 30 × 60, then 35 × 30 × 30): the coarse operators are then anisotropic,
+    /// where a point smoother needs more sweeps. The coarse levels together hold about two
+    /// thirds as many cells as the finest (the first level half), so a cycle costs
+    /// some 40 % more, and the iterations halve (a case VI keyhole at 5 µm: 21.4
     /// → 10.2 per step; at 10 µm 15.7 → 7.8; a falling drop in a 64³ box 8.2 → 7.2;
     /// docs/performance.md).
     pub fn pressure() -> Self {
