@@ -701,40 +701,25 @@ impl FlowSolver {
             base[b] >= lo && base[b] <= hi && (w[b] == 0.0 || base[b] < hi)
         });
         let va = &vel[a];
+        // interior corners are read by their linear index: the base's, plus the stride of
+        // each axis taken
+        let first = if interior { g.idx_signed(base[0], base[1], base[2]) } else { 0 };
         let mut value = 0.0;
-        if interior {
-            // the corners by their linear index: base, plus the stride of each axis taken
-            let first = g.idx_signed(base[0], base[1], base[2]);
-            for corner in 0..8usize {
-                let mut at = first;
-                let mut weight = 1.0;
-                for b in 0..3 {
-                    if (corner >> b) & 1 == 1 {
-                        weight *= w[b];
-                        at += s[b];
-                    } else {
-                        weight *= 1.0 - w[b];
-                    }
-                }
-                if weight != 0.0 {
-                    value += weight * va[at];
-                }
-            }
-            return value;
-        }
         for corner in 0..8usize {
             let mut at = base;
+            let mut offset = 0;
             let mut weight = 1.0;
             for b in 0..3 {
                 if (corner >> b) & 1 == 1 {
                     weight *= w[b];
                     at[b] += 1;
+                    offset += s[b];
                 } else {
                     weight *= 1.0 - w[b];
                 }
             }
             if weight != 0.0 {
-                value += weight * self.face_value(vel, a, at);
+                value += weight * if interior { va[first + offset] } else { self.face_value(vel, a, at) };
             }
         }
         value
