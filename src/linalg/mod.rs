@@ -258,43 +258,65 @@ mod tests {
     use super::*;
     use crate::comm::Serial;
 
+    /// A test operator on a non-periodic grid, filled cell by cell: `face(ijk, lower)` is the
+    /// coefficient of the face between cell `ijk` and its lower neighbour `lower` along one
+    /// axis, and `cell(ijk)` gives the cell's own diagonal term and right-hand side.
+    pub(super) fn fill_operator(
+        grid: &Grid,
+        face: impl Fn([usize; 3], [usize; 3]) -> f64,
+        cell: impl Fn([usize; 3]) -> (f64, f64),
+    ) -> (Stencil7, Vec<f64>) {
+        let n = grid.n;
+        let mut op = Stencil7::zeros(grid);
+        let mut b = grid.zeros();
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    let c = grid.idx(i, j, k);
+                    if i > 0 {
+                        op.cx[c] = face([i, j, k], [i - 1, j, k]) as f32;
+                    }
+                    if j > 0 {
+                        op.cy[c] = face([i, j, k], [i, j - 1, k]) as f32;
+                    }
+                    if k > 0 {
+                        op.cz[c] = face([i, j, k], [i, j, k - 1]) as f32;
+                    }
+                    let (diag, rhs) = cell([i, j, k]);
+                    op.diag[c] = diag as f32;
+                    b[c] = rhs;
+                }
+            }
+        }
+        op.finish(grid);
+        (op, b)
+    }
+
     /// Variable-coefficient diffusion with a 10⁴ conductivity jump and Dirichlet faces:
     /// MG-PCG must converge to 1e-10 in few iterations and match the residual it reports.
     #[test]
     fn mgpcg_solves_jump_coefficient_problem() {
         let n = [24, 20, 28];
         let grid = Grid::new(n, 1.0, [0.0; 3], [false; 3], 1);
-        let mut op = Stencil7::zeros(&grid);
-        let kfun = |i: usize, j: usize, k: usize| if k < 14 && (i as f64 - 12.0).hypot(j as f64 - 10.0) > 5.0 { 1.0 } else { 1e-4 };
-        let mut b = grid.zeros();
-        for k in 0..n[2] {
-            for j in 0..n[1] {
-                for i in 0..n[0] {
-                    let c = grid.idx(i, j, k);
-                    op.diag[c] = 1e-6;
-                    let kc = kfun(i, j, k);
-                    let hm = |a: f64, b: f64| 2.0 * a * b / (a + b);
-                    if i > 0 {
-                        op.cx[c] = hm(kc, kfun(i - 1, j, k)) as f32;
-                    }
-                    if j > 0 {
-                        op.cy[c] = hm(kc, kfun(i, j - 1, k)) as f32;
-                    }
-                    if k > 0 {
-                        op.cz[c] = hm(kc, kfun(i, j, k - 1)) as f32;
-                    }
-                    if k == 0 {
-                        op.diag[c] += 2.0 * kc as f32; // Dirichlet bottom
-                        b[c] += 2.0 * kc * 1.0;
-                    }
-                    if k == n[2] - 1 {
-                        op.diag[c] += 2.0 * kc as f32;
-                    }
-                    b[c] += 1e-3 * ((i * j + k) % 7) as f64;
+        let kfun = |[i, j, k]: [usize; 3]| if k < 14 && (i as f64 - 12.0).hypot(j as f64 - 10.0) > 5.0 { 1.0 } else { 1e-4 };
+        let harmonic_mean = |a: f64, b: f64| 2.0 * a * b / (a + b);
+        let (op, b) = fill_operator(
+            &grid,
+            |c, lower| harmonic_mean(kfun(c), kfun(lower)),
+            |[i, j, k]| {
+                let kc = kfun([i, j, k]);
+                let mut diag = 1e-6;
+                let mut rhs = 1e-3 * ((i * j + k) % 7) as f64;
+                if k == 0 {
+                    diag += 2.0 * kc; // Dirichlet bottom at 1
+                    rhs += 2.0 * kc * 1.0;
                 }
-            }
-        }
-        op.finish(&grid);
+                if k == n[2] - 1 {
+                    diag += 2.0 * kc; // Dirichlet top at 0
+                }
+                (diag, rhs)
+            },
+        );
         let mut mg = Multigrid::new(&grid, MultigridParams::default());
         mg.setup(&grid, &op);
         let mut pcg = Pcg::new(&grid);
@@ -325,30 +347,15 @@ mod tests {
                 0.4
             }
         };
-        let mut op = Stencil7::zeros(&grid);
-        let mut b = grid.zeros();
-        for k in 0..n[2] {
-            for j in 0..n[1] {
-                for i in 0..n[0] {
-                    let c = grid.idx(i, j, k);
-                    let coef = |r: f64| (2.0 / (rho(i, j, k) + r)) as f32;
-                    if i > 0 {
-                        op.cx[c] = coef(rho(i - 1, j, k));
-                    }
-                    if j > 0 {
-                        op.cy[c] = coef(rho(i, j - 1, k));
-                    }
-                    if k > 0 {
-                        op.cz[c] = coef(rho(i, j, k - 1));
-                    }
-                    if k == n[2] - 1 {
-                        op.diag[c] = (2.0 / rho(i, j, k)) as f32; // open top: p = 0 at the face
-                    }
-                    b[c] = ((i * 7 + j * 3 + k * 5) % 11) as f64 - 5.0;
-                }
-            }
-        }
-        op.finish(&grid);
+        let (op, b) = fill_operator(
+            &grid,
+            |[i, j, k], [li, lj, lk]| 2.0 / (rho(i, j, k) + rho(li, lj, lk)),
+            |[i, j, k]| {
+                // open top: p = 0 at the face
+                let diag = if k == n[2] - 1 { 2.0 / rho(i, j, k) } else { 0.0 };
+                (diag, ((i * 7 + j * 3 + k * 5) % 11) as f64 - 5.0)
+            },
+        );
         let tol = Tolerance { relative: 1e-10, absolute: 0.0, max_iterations: 200 };
         let solve = |params: MultigridParams| {
             let mut mg = Multigrid::new(&grid, params);
@@ -377,27 +384,7 @@ mod tests {
     fn a_failed_solve_does_not_poison_the_next() {
         let n = [12, 10, 9];
         let grid = Grid::new(n, 1.0, [0.0; 3], [false; 3], 1);
-        let mut op = Stencil7::zeros(&grid);
-        let mut b = grid.zeros();
-        for k in 0..n[2] {
-            for j in 0..n[1] {
-                for i in 0..n[0] {
-                    let c = grid.idx(i, j, k);
-                    op.diag[c] = 0.01;
-                    if i > 0 {
-                        op.cx[c] = 1.0;
-                    }
-                    if j > 0 {
-                        op.cy[c] = 1.0;
-                    }
-                    if k > 0 {
-                        op.cz[c] = 1.0;
-                    }
-                    b[c] = ((i + 2 * j + 3 * k) % 5) as f64;
-                }
-            }
-        }
-        op.finish(&grid);
+        let (op, b) = fill_operator(&grid, |_, _| 1.0, |[i, j, k]| (0.01, ((i + 2 * j + 3 * k) % 5) as f64));
         let mut mg = Multigrid::new(&grid, MultigridParams::default());
         mg.setup(&grid, &op);
         let tol = Tolerance { relative: 1e-10, absolute: 0.0, max_iterations: 100 };
@@ -490,27 +477,7 @@ mod timing {
     fn pass_timings() {
         let n: usize = std::env::var("KH_N").ok().and_then(|v| v.parse().ok()).unwrap_or(100);
         let grid = Grid::new([n, n, n], 1e-5, [0.0; 3], [false; 3], 2);
-        let mut op = Stencil7::zeros(&grid);
-        let mut b = grid.zeros();
-        for k in 0..n {
-            for j in 0..n {
-                for i in 0..n {
-                    let c = grid.idx(i, j, k);
-                    op.diag[c] = 1e-10;
-                    if i > 0 {
-                        op.cx[c] = 1e-10;
-                    }
-                    if j > 0 {
-                        op.cy[c] = 1e-10;
-                    }
-                    if k > 0 {
-                        op.cz[c] = 1e-10;
-                    }
-                    b[c] = 1e-10 * (300.0 + (k as f64));
-                }
-            }
-        }
-        op.finish(&grid);
+        let (op, b) = super::tests::fill_operator(&grid, |_, _| 1e-10, |[_, _, k]| (1e-10, 1e-10 * (300.0 + k as f64)));
         let mut mg = Multigrid::new(&grid, MultigridParams::default());
         mg.setup(&grid, &op);
         let time = |name: &str, f: &mut dyn FnMut()| {
