@@ -390,6 +390,18 @@ struct SurfaceCell {
     slope: f64,
 }
 
+/// Buffers of [`ThermalSolver::advect`]'s sub-cycles (empty until the first one).
+#[derive(Default)]
+struct SubCycleScratch {
+    metal_start: Vec<f64>,
+    vapor_start: Vec<f64>,
+    metal_end: Vec<f64>,
+    vapor_end: Vec<f64>,
+    gas_end: Vec<f64>,
+    /// Metal and vapour face volumes of one sub-step along each axis, m³.
+    faces: [[Vec<f64>; 3]; 2],
+}
+
 /// Scratch space and solver of the energy equation (allocated once).
 pub struct ThermalSolver {
     grid: Grid,
@@ -412,6 +424,10 @@ pub struct ThermalSolver {
     /// Vapour fraction formed in each cell by the step's evaporation and its enthalpy per
     /// volume, J/m³ (allocated on first use, nonzero only on the transfer cells).
     vapor_formed: Option<[Vec<f64>; 2]>,
+    /// The sub-cycled advection's buffers, reused every step: the fractions at the sub-step's
+    /// start and end (metal, vapour; gas at the end) and the metal and vapour face volumes
+    /// of one sub-step, m³.
+    sub_cycle: SubCycleScratch,
     fixed: Vec<FixedFace>,
     mg: Multigrid,
     pcg: Pcg,
@@ -461,6 +477,7 @@ impl ThermalSolver {
             surface: Vec::new(),
             energy_flux: None,
             vapor_formed: None,
+            sub_cycle: SubCycleScratch::default(),
             leaving_energy: None,
             fixed,
             mg: Multigrid::new(&solver_grid, MultigridParams::default()),
@@ -551,26 +568,41 @@ impl ThermalSolver {
             out.clear();
             out.extend(a.iter().zip(b).map(|(x, y)| x + w * (y - x)));
         };
-        let scaled = |f: &[Vec<f64>; 3]| -> [Vec<f64>; 3] { [0, 1, 2].map(|a| f[a].iter().map(|v| v / subs as f64).collect()) };
-        let faces = [scaled(&face_volumes[0]), scaled(&face_volumes[1])];
+        let mut scratch = std::mem::take(&mut self.sub_cycle);
+        for (phase, faces) in scratch.faces.iter_mut().enumerate() {
+            for (a, face) in faces.iter_mut().enumerate() {
+                face.clear();
+                face.extend(face_volumes[phase][a].iter().map(|v| v / subs as f64));
+            }
+        }
         let part: Vec<(usize, f64, f64, f64)> =
             step.transfer.iter().map(|&(c, r, a, e)| (c, r / subs as f64, a / subs as f64, e)).collect();
-        let (mut m0, mut v0, mut m1, mut v1, mut gas) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let SubCycleScratch { metal_start: m0, vapor_start: v0, metal_end: m1, vapor_end: v1, gas_end: gas, faces } = &mut scratch;
         let (mut out, mut evaporation) = (0.0, 0.0);
+        lerp(before.0, phases.metal, 0.0, m1);
+        lerp(before.1, phases.vapor, 0.0, v1);
         for m in 0..subs {
-            let (w0, w1) = (m as f64 / subs as f64, (m + 1) as f64 / subs as f64);
-            lerp(before.0, phases.metal, w0, &mut m0);
-            lerp(before.1, phases.vapor, w0, &mut v0);
-            lerp(before.0, phases.metal, w1, &mut m1);
-            lerp(before.1, phases.vapor, w1, &mut v1);
+            // the sub-step starts where the last one ended (the same weights, the same bits)
+            std::mem::swap(m0, m1);
+            std::mem::swap(v0, v1);
+            let w1 = (m + 1) as f64 / subs as f64;
+            lerp(before.0, phases.metal, w1, m1);
+            lerp(before.1, phases.vapor, w1, v1);
             gas.clear();
-            gas.extend(m1.iter().zip(&v1).map(|(a, b)| 1.0 - a - b));
-            let sub = Phases { metal: &m1, gas: &gas, vapor: &v1, ..*phases };
-            let sub_step = PhaseTransport { face_volumes: &faces, before: (&m0, &v0), transfer: &part, dt: step.dt / subs as f64, ..*step };
+            gas.extend(m1.iter().zip(v1.iter()).map(|(a, b)| 1.0 - a - b));
+            let sub = Phases { metal: m1.as_slice(), gas: gas.as_slice(), vapor: v1.as_slice(), ..*phases };
+            let sub_step = PhaseTransport {
+                face_volumes: &*faces,
+                before: (m0.as_slice(), v0.as_slice()),
+                transfer: &part,
+                dt: step.dt / subs as f64,
+                ..*step
+            };
             let (o, e) = self.advect_once(&sub, &sub_step, temperature, enthalpy);
             out += o;
             evaporation += e;
         }
+        self.sub_cycle = scratch;
         (out, evaporation)
     }
 
