@@ -39,8 +39,8 @@ enum Command {
         /// the step controls, [output] and [solver]).
         #[arg(long, conflicts_with = "overwrite")]
         resume: bool,
-        /// Stop with a checkpoint once this much wall time has passed (seconds, or with a
-        /// unit: 90m, 2h, 1d); continue later with --resume.
+        /// Stop with a checkpoint once this much wall time has passed (seconds, or with
+        /// units: 90m, 2h, 1h30m, 1d); continue later with --resume.
         #[arg(long, value_parser = parse_wall_time)]
         wall_limit: Option<f64>,
         /// When stderr is not a terminal (a batch job's log): a line of progress, pace and
@@ -250,20 +250,40 @@ fn install_stop_handler() {
     }
 }
 
-/// A wall time: seconds, or a number with the unit s, m, h or d.
+/// A wall time in seconds: a bare number of seconds (`5400`), or one or more numbers each with
+/// the unit s, m, h or d, largest first or not (`90m`, `2h`, `1h30m`, `2h 25m`, `1.5h`).
 fn parse_wall_time(text: &str) -> Result<f64, String> {
+    let bad = || format!("{text:?} is not a wall time: give seconds (>= 0), or numbers with s, m, h or d (e.g. 90m, 2h, 1h30m)");
     let t = text.trim();
-    let (number, scale) = match t.char_indices().last() {
-        Some((i, 's')) => (&t[..i], 1.0),
-        Some((i, 'm')) => (&t[..i], 60.0),
-        Some((i, 'h')) => (&t[..i], 3600.0),
-        Some((i, 'd')) => (&t[..i], 86400.0),
-        _ => (t, 1.0),
-    };
-    match number.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v * scale),
-        _ => Err(format!("{text:?} is not a wall time: give seconds (>= 0) or a number with s, m, h or d (e.g. 90m, 2h)")),
+    if let Ok(v) = t.parse::<f64>() {
+        return if v.is_finite() && v >= 0.0 { Ok(v) } else { Err(bad()) };
     }
+    let mut total_s = 0.0;
+    let mut number = String::new();
+    let mut terms = 0;
+    for c in t.chars() {
+        let scale_s = match c {
+            's' => 1.0,
+            'm' => 60.0,
+            'h' => 3600.0,
+            'd' => 86400.0,
+            ' ' if number.trim().is_empty() => continue,
+            _ => {
+                number.push(c);
+                continue;
+            }
+        };
+        match number.trim().parse::<f64>() {
+            Ok(v) if v.is_finite() && v >= 0.0 => total_s += v * scale_s,
+            _ => return Err(bad()),
+        }
+        number.clear();
+        terms += 1;
+    }
+    if terms == 0 || !number.trim().is_empty() {
+        return Err(bad());
+    }
+    Ok(total_s)
 }
 
 fn set_threads(threads: Option<usize>) -> Result<(), String> {
@@ -627,4 +647,31 @@ fn print_check(setup: &Setup) {
         let _ = writeln!(o, "# warning: {w}");
     }
     let _ = writeln!(o, "# the case is valid");
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_wall_time;
+
+    #[test]
+    fn wall_times_read_seconds_units_and_compounds() {
+        for (text, seconds) in [
+            ("5400", 5400.0),
+            ("0", 0.0),
+            ("30s", 30.0),
+            ("90m", 5400.0),
+            ("2h", 7200.0),
+            ("1.5h", 5400.0),
+            ("1d", 86400.0),
+            ("1h30m", 5400.0),
+            ("2h 25m", 8700.0),
+            (" 1d2h3m4s ", 93784.0),
+        ] {
+            assert_eq!(parse_wall_time(text), Ok(seconds), "{text:?}");
+        }
+        for text in ["", "two hours", "-5", "-1h", "2x", "1h30", "h", "inf", "NaN", "1h-30m"] {
+            let e = parse_wall_time(text).expect_err(text);
+            assert!(e.contains("is not a wall time") && e.contains("1h30m"), "{text:?}: {e}");
+        }
+    }
 }
