@@ -30,7 +30,7 @@ pub const RESUMABLE_CHANGES: [&str; 4] = ["title", "time.end", "output", "solver
 /// they began).
 const FIXED_OUTPUTS: [&str; 1] = ["output.fields"];
 /// Keys of `[time]` a resumed run may change besides `time.end`.
-const TIME_CONTROLS: [&str; 5] = ["max_dt", "max_courant", "max_gas_courant", "output_every", "max_beam_travel"];
+const TIME_CONTROLS: [&str; 6] = ["max_dt", "max_courant", "max_gas_courant", "metal_sub_cycles", "output_every", "max_beam_travel"];
 
 /// Why the case of a resumed run cannot continue a checkpoint.
 #[derive(Debug, thiserror::Error)]
@@ -38,7 +38,7 @@ pub enum ResumeError {
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
     #[error(
-        "the case differs from the one the checkpoint was written with in {}; a resumed run may change only time.end, time.max_dt, time.max_courant, time.max_gas_courant, time.max_beam_travel, time.output_every, [output] (but output.fields), [solver] and the title",
+        "the case differs from the one the checkpoint was written with in {}; a resumed run may change only time.end, time.max_dt, time.max_courant, time.max_gas_courant, time.metal_sub_cycles, time.max_beam_travel, time.output_every, [output] (but output.fields), [solver] and the title",
         .0.join(", ")
     )]
     CaseChanged(Vec<String>),

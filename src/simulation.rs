@@ -558,6 +558,7 @@ impl Simulation {
         });
         let moving_before = (flow.is_some() || prescribed.is_some()).then(|| MovingFields::of(&state));
         let mut vof = Vof::new(&g, setup.scheme);
+        vof.sub_cycle_metal(c.time.max_courant, c.time.metal_sub_cycles as usize);
         if c.physics.thermal && (flow.is_some() || prescribed.is_some()) {
             // the energy moves with each phase's face volumes
             vof.track_face_volumes(&g);
@@ -644,13 +645,13 @@ impl Simulation {
 
     /// [`Self::next_dt`] and what set it.
     pub fn next_limited_dt(&self, next_output: f64) -> (f64, StepLimit) {
-        let mut courant = (
-            if self.courant_rate > 0.0 { self.setup.case.time.max_courant / self.courant_rate } else { f64::INFINITY },
-            StepLimit::PrescribedCourant,
-        );
+        let t = &self.setup.case.time;
+        // the metal's advective limit: max_courant in each of its isoAdvector sub-steps
+        let metal_courant = t.max_courant * t.metal_sub_cycles as f64;
+        let mut courant =
+            (if self.courant_rate > 0.0 { metal_courant / self.courant_rate } else { f64::INFINITY }, StepLimit::PrescribedCourant);
         if let Some(f) = &self.flow {
-            let t = &self.setup.case.time;
-            let flow = f.step_limit(&self.state.velocity, &self.state.metal, t.max_courant, t.max_gas_courant.unwrap_or(t.max_courant));
+            let flow = f.step_limit(&self.state.velocity, &self.state.metal, metal_courant, t.max_gas_courant.unwrap_or(t.max_courant));
             if flow.0 < courant.0 {
                 courant = flow;
             }
@@ -1251,5 +1252,30 @@ mod tests {
         assert!((dt - 0.5e-6).abs() < 1e-18 && limit == StepLimit::Schedule);
         let (dt, limit) = limited_step_size(&setup, 47e-6, 50e-6, (inf, StepLimit::Capillary));
         assert!((dt - 1.5e-6).abs() < 1e-18 && limit == StepLimit::Schedule);
+    }
+
+    /// `time.metal_sub_cycles = 2` doubles the metal's advective step limit, and the run
+    /// then takes isoAdvector sub-steps that keep the metal's volume.
+    #[test]
+    fn metal_sub_cycles_double_the_metal_step_and_conserve_it() {
+        let base = crate::validate::cases::deformation_case(16, "isoadvector").replace("max_dt = ", "max_dt = 1.0\n# was ");
+        let sub = base.replace("max_courant = 1.0", "max_courant = 0.5\nmetal_sub_cycles = 2");
+        let one = base.replace("max_courant = 1.0", "max_courant = 0.5");
+        assert!(sub != base && one != base);
+        let mut a = Simulation::new(crate::case::load_str(&one, "one").unwrap());
+        let mut b = Simulation::new(crate::case::load_str(&sub, "sub").unwrap());
+        let (da, db) = (a.next_dt(10.0), b.next_dt(10.0));
+        assert!((db / da - 2.0).abs() < 1e-12, "{da:e} {db:e}");
+        let g = b.setup.grid.clone();
+        let v0 = crate::vof::phase_volume(&g, &b.state.metal);
+        for _ in 0..10 {
+            a.advance(a.next_dt(10.0)).unwrap();
+            let dt = b.next_dt(10.0);
+            b.advance(dt).unwrap();
+            assert_eq!(b.last_vof.metal_sub_steps, 2);
+        }
+        assert!((crate::vof::phase_volume(&g, &b.state.metal) / v0 - 1.0).abs() < 1e-12);
+        // ten steps of twice the size
+        assert!((b.state.time - 2.0 * a.state.time).abs() < 1e-9 * a.state.time);
     }
 }

@@ -310,6 +310,17 @@ fn bad_flow_and_region_input_is_refused_with_exit_2() {
         ("unknown phase", drop.replace("phase = \"metal\"", "phase = \"water\""), &["initial.region[0].phase", "water", "gas"]),
         ("flow without viscosity", drop.replace("viscosity = 0.01\n", ""), &["materials.metal.viscosity", "missing", "Pa s"]),
         ("period not positive", disc.replace("period = 1.0", "period = -1.0"), &["flow.period", "-1", "> 0 s"]),
+        ("no metal sub-steps", drop.replace("[time]\n", "[time]\nmetal_sub_cycles = 0\n"), &["time.metal_sub_cycles", "0", "from 1 to 8"]),
+        (
+            "too many metal sub-steps",
+            drop.replace("[time]\n", "[time]\nmetal_sub_cycles = 9\n"),
+            &["time.metal_sub_cycles", "9", "from 1 to 8"],
+        ),
+        (
+            "metal sub-steps past Courant 1 with upwind momentum",
+            drop.replace("[time]\n", "[time]\nmetal_sub_cycles = 3\n"),
+            &["time.metal_sub_cycles", "Courant 1.5", "semi-lagrangian"],
+        ),
     ];
     for (what, text, needles) in cases {
         assert_ne!(text, &drop, "{what}: the replacement did not apply");

@@ -168,6 +168,11 @@ pub struct Time {
     /// max_courant; above 1 it needs flow.momentum_advection = "semi-lagrangian".
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_gas_courant: Option<f64>,
+    /// Most isoAdvector sub-steps of the metal in one step (like interIsoFoam's
+    /// nAlphaSubCycles): the cells holding metal may then take a step Courant number of
+    /// max_courant × this, each sub-step keeping max_courant. 1: no sub-cycling.
+    #[serde(default = "default_metal_sub_cycles")]
+    pub metal_sub_cycles: u32,
     /// DEM time step, s (default: max_dt / 10; each step runs whole DEM sub-steps).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dem_dt: Option<f64>,
@@ -175,6 +180,10 @@ pub struct Time {
 
 fn default_max_courant() -> f64 {
     0.5
+}
+
+fn default_metal_sub_cycles() -> u32 {
+    1
 }
 
 fn default_max_dt() -> f64 {

@@ -18,6 +18,8 @@ pub const TABLE_T_MAX: f64 = 12_000.0;
 pub const HALO: usize = 2;
 /// Largest number of cells a case may ask for.
 pub const MAX_CELLS: usize = 2_000_000_000;
+/// Most isoAdvector sub-steps of the metal per step (`time.metal_sub_cycles`).
+pub const MAX_METAL_SUB_CYCLES: u32 = 8;
 
 /// The laser of a run.
 #[derive(Clone, Debug)]
@@ -623,6 +625,27 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
                 "above 1 needs flow.momentum_advection = \"semi-lagrangian\" (the upwind momentum advection is explicit and unstable beyond Courant 1)",
             );
         }
+    }
+    let sub_cycles = case.time.metal_sub_cycles;
+    if !(1..=MAX_METAL_SUB_CYCLES).contains(&sub_cycles) {
+        cx.fail(
+            &["time", "metal_sub_cycles"],
+            sub_cycles,
+            &format!("must be a whole number of sub-steps from 1 to {MAX_METAL_SUB_CYCLES}"),
+        );
+    } else if sub_cycles > 1
+        && ph.flow
+        && case.time.max_courant * sub_cycles as f64 > 1.0
+        && case.flow.momentum_advection != MomentumAdvection::SemiLagrangian
+    {
+        cx.fail(
+            &["time", "metal_sub_cycles"],
+            sub_cycles,
+            &format!(
+                "lets the metal's cells take Courant {} (max_courant × metal_sub_cycles), above 1, which needs flow.momentum_advection = \"semi-lagrangian\" (the upwind momentum advection is explicit and unstable beyond Courant 1)",
+                case.time.max_courant * sub_cycles as f64
+            ),
+        );
     }
     let scheme = match case.vof.scheme {
         SchemeChoice::Auto => Scheme::Auto,

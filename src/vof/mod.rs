@@ -32,6 +32,8 @@ pub struct VofReport {
     pub vapor_geometric: bool,
     /// Largest cell Courant number of the step.
     pub courant: f64,
+    /// isoAdvector sub-steps the metal took (1 unless `time.metal_sub_cycles` > 1).
+    pub metal_sub_steps: usize,
     /// Volumes clipped by the schemes' last-resort bounding, m³ (mass errors).
     pub metal_clipped: f64,
     pub vapor_clipped: f64,
@@ -68,6 +70,10 @@ pub struct Vof {
     pub face_volumes: Option<[[Vec<f64>; 3]; 2]>,
     /// Whether the vapour's face volumes are all zero already (no vapour last step).
     vapor_faces_zero: bool,
+    /// Most isoAdvector sub-steps of the metal in a step (`time.metal_sub_cycles`) and the
+    /// Courant number each keeps (`time.max_courant`).
+    metal_sub_cycles: usize,
+    sub_step_courant: f64,
     /// The fractions the last step's mass transfer changed: (cell, metal fraction removed,
     /// vapour fraction added).
     pub transfer: Vec<(usize, f64, f64)>,
@@ -82,8 +88,17 @@ impl Vof {
             upper: grid.zeros(),
             face_volumes: None,
             vapor_faces_zero: true,
+            metal_sub_cycles: 1,
+            sub_step_courant: 1.0,
             transfer: Vec::new(),
         }
+    }
+
+    /// Lets the metal's isoAdvector take up to `sub_cycles` sub-steps in a step, as many as
+    /// keep each one's Courant number within `sub_step_courant` (1: one step, as built).
+    pub fn sub_cycle_metal(&mut self, sub_step_courant: f64, sub_cycles: usize) {
+        self.sub_step_courant = sub_step_courant;
+        self.metal_sub_cycles = sub_cycles.max(1);
     }
 
     /// Keeps the phase volumes through the faces of every step (see `face_volumes`).
@@ -113,26 +128,51 @@ impl Vof {
         // (switching the whole metal to MULES for a crumb smears the melt's surface, and the
         // heated smear runs away; isoAdvector's bounding clips what a crumb overshoots, which
         // the metal's mass error shows)
-        let metal_courant = if courant <= 1.0 {
+        let metal_courant = if courant <= 1.0 && self.metal_sub_cycles == 1 {
             courant
         } else {
             let held: &[f64] = metal;
             isoadvector::courant_where(grid, flux, dt, |c| held[c] > crate::flow::ns::METAL_CELL)
         };
+        // with `time.metal_sub_cycles`, as many isoAdvector sub-steps as keep each within
+        // max_courant (interIsoFoam's nAlphaSubCycles), at most that many
+        let sub_steps = if self.metal_sub_cycles > 1 {
+            ((metal_courant / self.sub_step_courant).ceil() as usize).clamp(1, self.metal_sub_cycles)
+        } else {
+            1
+        };
         let geometric = match self.scheme {
             Scheme::IsoAdvector => true,
             Scheme::Mules => false,
-            Scheme::Auto => metal_courant <= 1.0,
+            Scheme::Auto => metal_courant / sub_steps as f64 <= 1.0,
         };
-        let mut report = VofReport { courant, metal_geometric: geometric, ..Default::default() };
+        let mut report = VofReport { courant, metal_geometric: geometric, metal_sub_steps: 1, ..Default::default() };
         let mut faces = self.face_volumes.take();
-        if geometric {
+        if geometric && sub_steps == 1 {
             let r = self.iso.step(grid, metal, flux, dt);
             report.metal_clipped = r.clipped_volume;
             report.metal_surface_cells = r.surface_cells;
             report.metal_outflow = r.outflow_volume;
             if let Some(f) = faces.as_mut() {
                 std::mem::swap(&mut f[0], &mut self.iso.dv);
+            }
+        } else if geometric {
+            // the sub-steps' face volumes add up to the step's (what the energy moves with)
+            report.metal_sub_steps = sub_steps;
+            for m in 0..sub_steps {
+                let r = self.iso.step(grid, metal, flux, dt / sub_steps as f64);
+                report.metal_clipped += r.clipped_volume;
+                report.metal_surface_cells = r.surface_cells;
+                report.metal_outflow += r.outflow_volume;
+                if let Some(f) = faces.as_mut() {
+                    for (total, sub) in f[0].iter_mut().zip(&self.iso.dv) {
+                        if m == 0 {
+                            total.copy_from_slice(sub);
+                        } else {
+                            total.iter_mut().zip(sub).for_each(|(t, v)| *t += v);
+                        }
+                    }
+                }
             }
         } else {
             let r = self.mules.step(grid, metal, flux, dt, None, faces.as_mut().map(|f| &mut f[0]), &mut []);
@@ -274,6 +314,59 @@ mod tests {
         }
         assert!((phase_volume(&g, &m) / v0 - 1.0).abs() < 1e-12);
         assert!(m.iter().all(|&a| (-1e-12..=1.0 + 1e-12).contains(&a)));
+    }
+
+    /// `time.metal_sub_cycles`: a step at Courant 0.9 with sub-steps of at most 0.5 takes two
+    /// isoAdvector sub-steps, which give the bits of two half steps, with face volumes that
+    /// add up to theirs; a step at 0.4 is not split, and with sub-cycling off a step is one.
+    #[test]
+    fn metal_sub_cycles_are_half_steps() {
+        let n = 20;
+        let g = Grid::new([n, n, n], 1.0 / n as f64, [0.0; 3], [true; 3], 2);
+        let (mut m, mut ga, mut v, mut t) = (g.zeros(), g.filled(1.0), g.zeros(), g.zeros());
+        apply_regions(
+            &g,
+            &[Region { shape: Shape::Sphere { center: [0.5; 3], radius: 0.25 }, phase: Phase::Metal, temperature: None }],
+            &mut m,
+            &mut ga,
+            &mut v,
+            &mut t,
+        );
+        let mut flux = [g.zeros(), g.zeros(), g.zeros()];
+        PrescribedFlow::Uniform { velocity: [1.0, 0.5, 0.3] }.face_fluxes(&g, 0.0, &mut flux);
+        let dt = 0.5 / n as f64; // Courant 0.9 (the sum of the outflow faces)
+        assert!((isoadvector::courant(&g, &flux, dt) - 0.9).abs() < 1e-12);
+        let (v0, m0, ga0) = (phase_volume(&g, &m), m.clone(), ga.clone());
+        // reference: two plain half steps
+        let mut plain = Vof::new(&g, Scheme::Auto);
+        plain.track_face_volumes(&g);
+        let (mut m_ref, mut ga_ref, mut v_ref) = (m0.clone(), ga0.clone(), v.clone());
+        let mut faces_ref = [g.zeros(), g.zeros(), g.zeros()];
+        for _ in 0..2 {
+            let r = plain.advect(&g, &mut m_ref, &mut v_ref, &mut ga_ref, &flux, 0.5 * dt, None);
+            assert_eq!(r.metal_sub_steps, 1);
+            for (total, half) in faces_ref.iter_mut().zip(&plain.face_volumes.as_ref().unwrap()[0]) {
+                total.iter_mut().zip(half).for_each(|(a, b)| *a += b);
+            }
+        }
+        let mut sub = Vof::new(&g, Scheme::Auto);
+        sub.track_face_volumes(&g);
+        sub.sub_cycle_metal(0.5, 4);
+        let r = sub.advect(&g, &mut m, &mut v, &mut ga, &flux, dt, None);
+        assert_eq!((r.metal_sub_steps, r.metal_geometric), (2, true), "{r:?}");
+        assert!(m.iter().zip(&m_ref).all(|(a, b)| a == b), "the sub-steps are the half steps");
+        let faces = &sub.face_volumes.as_ref().unwrap()[0];
+        let scale = g.cell_volume();
+        for (a, b) in faces.iter().zip(&faces_ref) {
+            assert!(a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-14 * scale), "face volumes add up");
+        }
+        assert!((phase_volume(&g, &m) / v0 - 1.0).abs() < 1e-12);
+        assert!(m.iter().all(|&a| (-1e-12..=1.0 + 1e-12).contains(&a)));
+        // a slower step is not split; without sub-cycling a step at 0.9 is one
+        let r = sub.advect(&g, &mut m, &mut v, &mut ga, &flux, 0.4 * dt, None);
+        assert_eq!(r.metal_sub_steps, 1);
+        let r = plain.advect(&g, &mut m, &mut v, &mut ga, &flux, dt, None);
+        assert_eq!((r.metal_sub_steps, r.metal_geometric), (1, true));
     }
 
     /// Evaporation into a vapour cell without room for all of its vapour (filled by vapour
