@@ -628,11 +628,7 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
     }
     let sub_cycles = case.time.metal_sub_cycles;
     if !(1..=MAX_METAL_SUB_CYCLES).contains(&sub_cycles) {
-        cx.fail(
-            &["time", "metal_sub_cycles"],
-            sub_cycles,
-            &format!("must be a whole number of sub-steps from 1 to {MAX_METAL_SUB_CYCLES}"),
-        );
+        cx.fail(&["time", "metal_sub_cycles"], sub_cycles, format!("must be a whole number of sub-steps from 1 to {MAX_METAL_SUB_CYCLES}"));
     } else if sub_cycles > 1
         && ph.flow
         && case.time.max_courant * sub_cycles as f64 > 1.0
@@ -641,7 +637,7 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
         cx.fail(
             &["time", "metal_sub_cycles"],
             sub_cycles,
-            &format!(
+            format!(
                 "lets the metal's cells take Courant {} (max_courant × metal_sub_cycles), above 1, which needs flow.momentum_advection = \"semi-lagrangian\" (the upwind momentum advection is explicit and unstable beyond Courant 1)",
                 case.time.max_courant * sub_cycles as f64
             ),
