@@ -48,6 +48,15 @@ pub struct VofReport {
     pub vapor_formed: f64,
 }
 
+/// Work of the MULES sub-steps, in z-planes × sub-steps (`summary.json`'s `mules_planes`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct MulesPlanes {
+    /// Planes a sub-step worked on: those holding the phase, and one either side.
+    pub worked: u64,
+    /// Planes left out: none of the phase in them or their neighbours.
+    pub skipped: u64,
+}
+
 /// The mass transfer of evaporation over a step (Eq. 18's sources ṁ_i/ρ_i), on the cells
 /// that have one.
 pub struct MassTransfer<'a> {
@@ -99,6 +108,12 @@ impl Vof {
     pub fn sub_cycle_metal(&mut self, sub_step_courant: f64, sub_cycles: usize) {
         self.sub_step_courant = sub_step_courant;
         self.metal_sub_cycles = sub_cycles.max(1);
+    }
+
+    /// The MULES sub-steps' z-planes worked and skipped since [`Vof::new`] (plane-sub-steps;
+    /// a plane skipped holds none of the phase, nor do its neighbours).
+    pub fn mules_planes(&self) -> MulesPlanes {
+        MulesPlanes { worked: self.mules.planes_worked as u64, skipped: self.mules.planes_skipped as u64 }
     }
 
     /// Keeps the phase volumes through the faces of every step (see `face_volumes`).

@@ -16,6 +16,14 @@
 //! λ_f keeps every cell between the local extrema of the old solution and inside the bounds
 //! given by the caller ([0, 1] for one phase; [0, 1 − α_metal] for the vapour of a
 //! three-phase mixture).
+//!
+//! **Only the planes where the phase is.** A cell that holds none of the phase, among face
+//! neighbours that hold none, takes none in a sub-step: its upwind fluxes carry zero, and a
+//! face between two empty cells has no antidiffusive part. So each sub-step works on the
+//! z-planes that hold some of the phase (or a source), and one plane more on either side;
+//! the others keep their zeros. For the vapour of a keyhole that leaves out the plate below
+//! the keyhole, and the result is the same as over the whole domain (unit test
+//! `planes_without_the_phase_are_left_out_exactly`).
 
 use crate::grid::{Grid, SharedMut};
 use rayon::prelude::*;
@@ -31,11 +39,42 @@ pub struct Mules {
     anti: [Vec<f64>; 3],
     r_plus: Vec<f64>,
     r_minus: Vec<f64>,
+    /// Every sub-step over every plane (false: only the planes that hold the phase and
+    /// their neighbours; the same result, for tests and benchmarks to compare).
+    pub whole_domain: bool,
+    /// Plane-sub-steps worked and skipped since [`Mules::new`] (the saving, for reports).
+    pub planes_worked: usize,
+    pub planes_skipped: usize,
 }
 
 impl Mules {
     pub fn new(grid: &Grid) -> Self {
-        Mules { low: grid.zeros(), anti: [grid.zeros(), grid.zeros(), grid.zeros()], r_plus: grid.zeros(), r_minus: grid.zeros() }
+        Mules {
+            low: grid.zeros(),
+            anti: [grid.zeros(), grid.zeros(), grid.zeros()],
+            r_plus: grid.zeros(),
+            r_minus: grid.zeros(),
+            whole_domain: false,
+            planes_worked: 0,
+            planes_skipped: 0,
+        }
+    }
+
+    /// The z-planes (first, last) a sub-step must work on: those holding some of the phase
+    /// or a source cell, and one more on either side (None: no phase and no source, so
+    /// nothing moves). Every plane with a periodic z axis or with `whole_domain`.
+    fn working_planes(&self, grid: &Grid, alpha: &[f64], sources: &[(usize, f64, f64)]) -> Option<(usize, usize)> {
+        let nz = grid.n[2];
+        if self.whole_domain || grid.periodic[2] || nz < 3 {
+            return Some((0, nz - 1));
+        }
+        let held = |k: usize| (0..grid.n[1]).any(|j| alpha[grid.row(j, k)].iter().any(|&a| a != 0.0));
+        let first = (0..nz).into_par_iter().find_first(|&k| held(k));
+        let last = (0..nz).into_par_iter().find_last(|&k| held(k));
+        let source_planes = sources.iter().map(|&(c, _, _)| grid.position(c)[2]);
+        let first = first.into_iter().chain(source_planes.clone()).min()?;
+        let last = last.into_iter().chain(source_planes).max()?;
+        Some((first.saturating_sub(1), (last + 1).min(nz - 1)))
     }
 
     /// Advances `alpha` by `dt` (s) with face fluxes `flux` (m³/s); `upper` gives the upper
@@ -64,7 +103,14 @@ impl Mules {
         }
         for sub in 0..subs {
             grid.fill_zero_gradient_halos(alpha);
-            let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper, face_volumes.as_deref_mut());
+            let Some(planes) = self.working_planes(grid, alpha, sources) else {
+                // none of the phase and no source: nothing moves (the face volumes stay 0)
+                self.planes_skipped += grid.n[2];
+                continue;
+            };
+            self.planes_worked += planes.1 + 1 - planes.0;
+            self.planes_skipped += grid.n[2] - (planes.1 + 1 - planes.0);
+            let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper, face_volumes.as_deref_mut(), planes);
             report.clipped_volume += clipped;
             report.outflow_volume += outflow;
             // volume sources (cell, rate (1/s), added so far): a share each sub-step, so that
@@ -86,7 +132,10 @@ impl Mules {
         report
     }
 
-    /// One bounded sub-step; returns (volume clipped, volume out through open faces), m³.
+    /// One bounded sub-step on the cells of z-planes `planes` (first, last; the others hold
+    /// none of the phase and take none) and their faces; returns (volume clipped, volume
+    /// out through open faces), m³.
+    #[allow(clippy::too_many_arguments)]
     fn sub_step(
         &mut self,
         grid: &Grid,
@@ -95,7 +144,12 @@ impl Mules {
         tau: f64,
         upper: Option<&[f64]>,
         face_volumes: Option<&mut [Vec<f64>; 3]>,
+        planes: (usize, usize),
     ) -> (f64, f64) {
+        // the cells' planes, and the planes of their faces (a plane's low faces; the last
+        // cell plane's high z-faces are in plane last + 1)
+        let cell_planes = planes.0..planes.1 + 1;
+        let face_planes = planes.0..planes.1 + 2;
         let n = grid.n;
         let s = grid.stride();
         let vol = grid.cell_volume();
@@ -103,7 +157,7 @@ impl Mules {
         let alpha_ro: &[f64] = alpha;
         // Face fluxes: low order into `low` as the upwind update, antidiffusive part in `anti`.
         let anti = [SharedMut(self.anti[0].as_mut_ptr()), SharedMut(self.anti[1].as_mut_ptr()), SharedMut(self.anti[2].as_mut_ptr())];
-        (0..=n[2]).into_par_iter().for_each(|k| {
+        face_planes.clone().into_par_iter().for_each(|k| {
             for j in 0..=n[1] {
                 for i in 0..=n[0] {
                     let ijk = [i, j, k];
@@ -151,7 +205,8 @@ impl Mules {
         let low = SharedMut(self.low.as_mut_ptr());
         let (rp, rm) = (SharedMut(self.r_plus.as_mut_ptr()), SharedMut(self.r_minus.as_mut_ptr()));
         let this_anti = &self.anti;
-        let outflow: f64 = (0..n[2])
+        let outflow: f64 = cell_planes
+            .clone()
             .into_par_iter()
             .map(|k| {
                 let mut out = 0.0;
@@ -212,7 +267,7 @@ impl Mules {
         for a in 0..3 {
             let anti = SharedMut(self.anti[a].as_mut_ptr());
             let (rp, rm) = (&self.r_plus, &self.r_minus);
-            (0..=n[2]).into_par_iter().for_each(|k| {
+            face_planes.clone().into_par_iter().for_each(|k| {
                 for j in 0..=n[1] {
                     for i in 0..=n[0] {
                         let c = grid.idx(i, j, k);
@@ -238,7 +293,7 @@ impl Mules {
                 let (b1, b2) = [(1, 2), (0, 2), (0, 1)][a];
                 let out = SharedMut(fv[a].as_mut_ptr());
                 let anti = &self.anti[a];
-                (0..=n[2]).into_par_iter().for_each(|k| {
+                face_planes.clone().into_par_iter().for_each(|k| {
                     for j in 0..=n[1] {
                         for i in 0..=n[0] {
                             let ijk = [i, j, k];
@@ -271,7 +326,7 @@ impl Mules {
         }
         let a_ptr = SharedMut(alpha.as_mut_ptr());
         let (low, anti) = (&self.low, &self.anti);
-        (0..n[2]).into_par_iter().for_each(|k| {
+        cell_planes.clone().into_par_iter().for_each(|k| {
             for j in 0..n[1] {
                 for c in grid.row(j, k) {
                     let net = anti[0][c] - anti[0][c + s[0]] + anti[1][c] - anti[1][c + s[1]] + anti[2][c] - anti[2][c + s[2]];
@@ -283,7 +338,7 @@ impl Mules {
         // The limiter bounds the antidiffusive part; the upwind part can still overshoot a
         // cell's cap (the vapour's cap 1 − α_metal moves with the metal): pass overshoots
         // and undershoots on to the neighbours, and clip only what is left.
-        (restore_bounds(grid, alpha, upper), outflow)
+        (restore_bounds_in(grid, alpha, upper, cell_planes), outflow)
     }
 }
 
@@ -306,6 +361,13 @@ pub struct MulesReport {
 /// out of bounds. Returns the clipped volume, m³ (positive: added). Serial over the (few)
 /// offending cells, in grid order: deterministic for any thread count.
 pub fn restore_bounds(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>) -> f64 {
+    restore_bounds_in(grid, alpha, upper, 0..grid.n[2])
+}
+
+/// [`restore_bounds`] for a field whose cells out of bounds all lie in the z-planes
+/// `planes`: those are searched and clipped (what is passed on to cells beyond stays in
+/// their bounds).
+fn restore_bounds_in(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>, planes: std::ops::Range<usize>) -> f64 {
     const TOL: f64 = 1e-14;
     /// Cells searched from one offending cell before what is left of its excess is clipped.
     const REACH: usize = 4096;
@@ -334,7 +396,8 @@ pub fn restore_bounds(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>) -> 
     };
     let bad: Vec<([usize; 3], usize)> = {
         let a: &[f64] = alpha;
-        (0..n[2])
+        planes
+            .clone()
             .into_par_iter()
             .flat_map_iter(|k| {
                 let mut v = Vec::new();
@@ -349,6 +412,9 @@ pub fn restore_bounds(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>) -> 
             })
             .collect()
     };
+    // the planes to clip: those given, and any a transfer reached (whose cells take at most
+    // their room, but to the rounding)
+    let (mut clip_first, mut clip_last) = (planes.start, planes.end);
     if !bad.is_empty() {
         // the offending cell that last reached a cell (the search's visited marks)
         let mut reached = vec![u32::MAX; alpha.len()];
@@ -381,9 +447,11 @@ pub fn restore_bounds(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>) -> 
                 let room: f64 = next.iter().map(|&(_, q)| what_it_can(alpha[q], q)).sum();
                 if room > 0.0 {
                     let moved = left.min(room);
-                    for &(_, q) in &next {
+                    for &(q_ijk, q) in &next {
                         let share = moved * what_it_can(alpha[q], q) / room;
                         alpha[q] += if over { share } else { -share };
+                        clip_first = clip_first.min(q_ijk[2]);
+                        clip_last = clip_last.max(q_ijk[2] + 1);
                     }
                     left -= moved;
                 }
@@ -394,6 +462,9 @@ pub fn restore_bounds(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>) -> 
     }
     let vol = grid.cell_volume();
     grid.par_planes_mut_sum(alpha, |k, plane| {
+        if !(clip_first..clip_last).contains(&k) {
+            return 0.0;
+        }
         let (p0, mut clipped) = (grid.plane_start(k), 0.0);
         for j in 0..n[1] {
             for c in grid.row(j, k) {
@@ -460,5 +531,97 @@ mod tests {
         assert!((clipped - (3e-6 - 0.05) * vol).abs() < 1e-12 * vol, "clipped {clipped}");
         assert_eq!(alpha[g.idx(1, 1, 1)], 0.0);
         assert!((alpha[c] - 0.1).abs() < 1e-15);
+    }
+
+    /// The sub-steps work only on the planes that hold the vapour (and one either side):
+    /// a vapour blob swept by a vortex over a metal plate (cap 0 in the plate), with a source
+    /// beside the plate's surface, gives the same fractions and face volumes as sub-steps over
+    /// the whole domain, while the planes of the plate below are skipped.
+    #[test]
+    fn planes_without_the_phase_are_left_out_exactly() {
+        let (nx, ny, nz) = (14, 6, 24);
+        let h = 1e-6;
+        let g = Grid::new([nx, ny, nz], h, [0.0; 3], [false, true, false], 2);
+        // the plate: planes 0–7 full of metal, plane 8 half (the vapour's cap 1 − α_metal)
+        let mut upper = g.filled(1.0);
+        for k in 0..9 {
+            for j in 0..ny {
+                for c in g.row(j, k) {
+                    upper[c] = if k < 8 { 0.0 } else { 0.5 };
+                }
+            }
+        }
+        // the vapour: a blob in planes 12–15
+        let mut alpha = g.zeros();
+        for k in 12..16 {
+            for j in 0..ny {
+                for (i, c) in g.row(j, k).enumerate() {
+                    if (4..9).contains(&i) {
+                        alpha[c] = 0.3 + 0.05 * (k - 12) as f64;
+                    }
+                }
+            }
+        }
+        // a divergence-free vortex in the x–z plane from a stream function on the cell
+        // corners, zero on the walls: φ_x = ψ(k + 1) − ψ(k), φ_z = ψ(i) − ψ(i + 1) (× h, m³/s)
+        let psi = |i: usize, k: usize| {
+            let (x, z) = (i as f64 / nx as f64, (k as f64 - 8.0) / (nz as f64 - 8.0));
+            if k < 8 {
+                0.0
+            } else {
+                (std::f64::consts::PI * x).sin().powi(2) * (std::f64::consts::PI * z).sin().powi(2)
+            }
+        };
+        let speed = 2.0; // m/s
+        let mut flux = [g.zeros(), g.zeros(), g.zeros()];
+        for k in 0..=nz {
+            for j in 0..ny {
+                for i in 0..=nx {
+                    let c = g.idx(i, j, k);
+                    if k < nz {
+                        flux[0][c] = speed * h * h * (psi(i, k + 1) - psi(i, k));
+                    }
+                    if i < nx {
+                        flux[2][c] = speed * h * h * (psi(i, k) - psi(i + 1, k));
+                    }
+                }
+            }
+        }
+        let dt = 1.2 * h / speed; // several sub-steps a step
+        let run = |whole: bool| {
+            let mut m = Mules::new(&g);
+            m.whole_domain = whole;
+            let mut a = alpha.clone();
+            let mut faces = [g.zeros(), g.zeros(), g.zeros()];
+            let mut all_faces = Vec::new();
+            let mut clipped = 0.0;
+            for _ in 0..12 {
+                // a source in the first cell above the plate's surface
+                let mut sources = vec![(g.idx(7, 2, 9), 2e5, 0.0)];
+                let r = m.step(&g, &mut a, &flux, dt, Some(&upper), Some(&mut faces), &mut sources);
+                clipped += r.clipped_volume;
+                all_faces.push(faces.clone());
+            }
+            (a, all_faces, clipped, m.planes_skipped, m.planes_worked)
+        };
+        let (whole, whole_faces, whole_clipped, _, _) = run(true);
+        let (part, part_faces, part_clipped, skipped, worked) = run(false);
+        assert!(skipped > worked / 4, "skipped {skipped} plane-sub-steps of {}", skipped + worked);
+        for k in 0..nz {
+            for j in 0..ny {
+                for c in g.row(j, k) {
+                    assert!(part[c] == whole[c], "cell ({}, {j}, {k}): {} against {}", c - g.row(j, k).start, part[c], whole[c]);
+                }
+            }
+        }
+        for (step, (p, w)) in part_faces.iter().zip(&whole_faces).enumerate() {
+            for a in 0..3 {
+                assert!(p[a].iter().zip(&w[a]).all(|(x, y)| x == y), "face volumes of step {step}, axis {a}");
+            }
+        }
+        assert_eq!(part_clipped, whole_clipped);
+        // the vapour reached the plate's surface, where the plate caps it
+        assert!((9..12).any(|k| g.row(3, k).any(|c| part[c] > 1e-3)));
+        assert!((0..8).all(|k| g.row(3, k).all(|c| part[c] == 0.0)));
     }
 }
