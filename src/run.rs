@@ -135,9 +135,9 @@ pub struct RunSummary {
     /// the flow is solved.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub flow_iterations: Option<FlowIterations>,
-    /// The MULES sub-steps' z-planes worked and skipped in this run (from its start or its
-    /// resume): the planes without the phase are left out (vof::mules).
-    pub mules_planes: crate::vof::MulesPlanes,
+    /// The MULES sub-steps' rows of cells worked and skipped in this run (from its start or
+    /// its resume): the rows without the phase are left out (vof::mules).
+    pub mules_rows: crate::vof::MulesRows,
     /// Metal and vapour volume that left through outflow faces, m³ (the mass errors count it).
     pub outflow_volume_m3: [f64; 2],
     /// Metal volume evaporated and vapour volume it formed since t = 0, m³ (Eqs. 2, 19).
@@ -528,7 +528,7 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
         enthalpy_iterations: sim.totals.enthalpy_iterations,
         step_retries: sim.totals.retries,
         step_limits: sim.totals.step_limits,
-        mules_planes: sim.vof.mules_planes(),
+        mules_rows: sim.vof.mules_rows(),
         outflow_volume_m3: sim.state.outflow_volume,
         evaporated_volume_m3: [sim.state.evaporated_volume, sim.state.vapor_formed_volume],
         clipped_volume_m3: sim.state.clipped_volume,

@@ -48,12 +48,13 @@ pub struct VofReport {
     pub vapor_formed: f64,
 }
 
-/// Work of the MULES sub-steps, in z-planes × sub-steps (`summary.json`'s `mules_planes`).
+/// Work of the MULES sub-steps, in rows of cells along x × sub-steps (`summary.json`'s
+/// `mules_rows`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
-pub struct MulesPlanes {
-    /// Planes a sub-step worked on: those holding the phase, and one either side.
+pub struct MulesRows {
+    /// Rows a sub-step worked on: those holding the phase, and their four neighbour rows.
     pub worked: u64,
-    /// Planes left out: none of the phase in them or their neighbours.
+    /// Rows left out: none of the phase in them or their neighbour rows.
     pub skipped: u64,
 }
 
@@ -110,10 +111,10 @@ impl Vof {
         self.metal_sub_cycles = sub_cycles.max(1);
     }
 
-    /// The MULES sub-steps' z-planes worked and skipped since [`Vof::new`] (plane-sub-steps;
-    /// a plane skipped holds none of the phase, nor do its neighbours).
-    pub fn mules_planes(&self) -> MulesPlanes {
-        MulesPlanes { worked: self.mules.planes_worked as u64, skipped: self.mules.planes_skipped as u64 }
+    /// The MULES sub-steps' rows of cells worked and skipped since [`Vof::new`]
+    /// (row-sub-steps; a row skipped holds none of the phase, nor do its neighbour rows).
+    pub fn mules_rows(&self) -> MulesRows {
+        MulesRows { worked: self.mules.rows_worked as u64, skipped: self.mules.rows_skipped as u64 }
     }
 
     /// Keeps the phase volumes through the faces of every step (see `face_volumes`).

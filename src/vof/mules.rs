@@ -17,13 +17,13 @@
 //! given by the caller ([0, 1] for one phase; [0, 1 − α_metal] for the vapour of a
 //! three-phase mixture).
 //!
-//! **Only the planes where the phase is.** A cell that holds none of the phase, among face
+//! **Only the rows where the phase is.** A cell that holds none of the phase, among face
 //! neighbours that hold none, takes none in a sub-step: its upwind fluxes carry zero, and a
 //! face between two empty cells has no antidiffusive part. So each sub-step works on the
-//! z-planes that hold some of the phase (or a source), and one plane more on either side;
-//! the others keep their zeros. For the vapour of a keyhole that leaves out the plate below
-//! the keyhole, and the result is the same as over the whole domain (unit test
-//! `planes_without_the_phase_are_left_out_exactly`).
+//! rows of cells along x, (j, k), that hold some of the phase (or a source) and their four
+//! neighbour rows; the others keep their zeros. For the vapour of a keyhole that leaves out
+//! the plate beside and below the keyhole, and the result is the same as over the whole
+//! domain (unit test `rows_without_the_phase_are_left_out_exactly`).
 
 use crate::grid::{Grid, SharedMut};
 use rayon::prelude::*;
@@ -39,12 +39,44 @@ pub struct Mules {
     anti: [Vec<f64>; 3],
     r_plus: Vec<f64>,
     r_minus: Vec<f64>,
-    /// Every sub-step over every plane (false: only the planes that hold the phase and
-    /// their neighbours; the same result, for tests and benchmarks to compare).
+    /// Every sub-step over every row (false: only the rows that hold the phase and their
+    /// neighbours; the same result, for tests and benchmarks to compare).
     pub whole_domain: bool,
-    /// Plane-sub-steps worked and skipped since [`Mules::new`] (the saving, for reports).
-    pub planes_worked: usize,
-    pub planes_skipped: usize,
+    /// Row-sub-steps worked and skipped since [`Mules::new`] (the saving, for reports).
+    pub rows_worked: usize,
+    pub rows_skipped: usize,
+    rows: Rows,
+}
+
+/// The rows of cells along x, (j, k), that a sub-step works on.
+struct Rows {
+    ny: usize,
+    nz: usize,
+    /// Whether row (j, k) holds some of the phase or a source, at j + ny k.
+    held: Vec<bool>,
+    /// Whether it or one of its four neighbour rows does: its cells are updated.
+    cells: Vec<bool>,
+}
+
+impl Rows {
+    /// Whether the cells of row (j, k) are worked on.
+    #[inline]
+    fn cell(&self, j: usize, k: usize) -> bool {
+        self.cells[j + self.ny * k]
+    }
+
+    /// Whether the faces stored at row (j, k) (its x-faces, and the low y- and z-faces of
+    /// its cells; j ≤ ny, k ≤ nz) are needed: they bound a worked cell.
+    #[inline]
+    fn faces(&self, j: usize, k: usize) -> bool {
+        let (ny, nz) = (self.ny, self.nz);
+        (j < ny && k < nz && self.cell(j, k)) || (j >= 1 && k < nz && self.cell(j - 1, k)) || (k >= 1 && j < ny && self.cell(j, k - 1))
+    }
+
+    /// Whether any cell of plane k is worked on.
+    fn plane(&self, k: usize) -> bool {
+        self.cells[self.ny * k..self.ny * (k + 1)].iter().any(|&w| w)
+    }
 }
 
 impl Mules {
@@ -55,26 +87,50 @@ impl Mules {
             r_plus: grid.zeros(),
             r_minus: grid.zeros(),
             whole_domain: false,
-            planes_worked: 0,
-            planes_skipped: 0,
+            rows_worked: 0,
+            rows_skipped: 0,
+            rows: Rows {
+                ny: grid.n[1],
+                nz: grid.n[2],
+                held: vec![false; grid.n[1] * grid.n[2]],
+                cells: vec![false; grid.n[1] * grid.n[2]],
+            },
         }
     }
 
-    /// The z-planes (first, last) a sub-step must work on: those holding some of the phase
-    /// or a source cell, and one more on either side (None: no phase and no source, so
-    /// nothing moves). Every plane with a periodic z axis or with `whole_domain`.
-    fn working_planes(&self, grid: &Grid, alpha: &[f64], sources: &[(usize, f64, f64)]) -> Option<(usize, usize)> {
-        let nz = grid.n[2];
-        if self.whole_domain || grid.periodic[2] || nz < 3 {
+    /// Marks the rows a sub-step must work on: those holding some of the phase or a source
+    /// cell, and their four neighbour rows (every row with a periodic z axis or with
+    /// `whole_domain`). Returns the first and last plane with a row worked on (None: no
+    /// phase and no source, so nothing moves).
+    fn mark_rows(&mut self, grid: &Grid, alpha: &[f64], sources: &[(usize, f64, f64)]) -> Option<(usize, usize)> {
+        let [_, ny, nz] = grid.n;
+        let rows = &mut self.rows;
+        if self.whole_domain || grid.periodic[2] {
+            rows.cells.iter_mut().for_each(|w| *w = true);
             return Some((0, nz - 1));
         }
-        let held = |k: usize| (0..grid.n[1]).any(|j| alpha[grid.row(j, k)].iter().any(|&a| a != 0.0));
-        let first = (0..nz).into_par_iter().find_first(|&k| held(k));
-        let last = (0..nz).into_par_iter().find_last(|&k| held(k));
-        let source_planes = sources.iter().map(|&(c, _, _)| grid.position(c)[2]);
-        let first = first.into_iter().chain(source_planes.clone()).min()?;
-        let last = last.into_iter().chain(source_planes).max()?;
-        Some((first.saturating_sub(1), (last + 1).min(nz - 1)))
+        rows.held.par_chunks_mut(ny).enumerate().for_each(|(k, plane)| {
+            for (j, held) in plane.iter_mut().enumerate() {
+                *held = alpha[grid.row(j, k)].iter().any(|&a| a != 0.0);
+            }
+        });
+        for &(c, _, _) in sources {
+            let [_, j, k] = grid.position(c);
+            rows.held[j + ny * k] = true;
+        }
+        let periodic_y = grid.periodic[1] && ny > 1;
+        let held = &rows.held;
+        let at = |j: usize, k: usize| held[j + ny * k];
+        rows.cells.par_chunks_mut(ny).enumerate().for_each(|(k, plane)| {
+            for (j, work) in plane.iter_mut().enumerate() {
+                let below = j >= 1 && at(j - 1, k) || periodic_y && j == 0 && at(ny - 1, k);
+                let above = j + 1 < ny && at(j + 1, k) || periodic_y && j + 1 == ny && at(0, k);
+                *work = at(j, k) || below || above || (k >= 1 && at(j, k - 1)) || (k + 1 < nz && at(j, k + 1));
+            }
+        });
+        let first = (0..nz).find(|&k| rows.plane(k))?;
+        let last = (0..nz).rev().find(|&k| rows.plane(k))?;
+        Some((first, last))
     }
 
     /// Advances `alpha` by `dt` (s) with face fluxes `flux` (m³/s); `upper` gives the upper
@@ -103,13 +159,14 @@ impl Mules {
         }
         for sub in 0..subs {
             grid.fill_zero_gradient_halos(alpha);
-            let Some(planes) = self.working_planes(grid, alpha, sources) else {
+            let Some(planes) = self.mark_rows(grid, alpha, sources) else {
                 // none of the phase and no source: nothing moves (the face volumes stay 0)
-                self.planes_skipped += grid.n[2];
+                self.rows_skipped += grid.n[1] * grid.n[2];
                 continue;
             };
-            self.planes_worked += planes.1 + 1 - planes.0;
-            self.planes_skipped += grid.n[2] - (planes.1 + 1 - planes.0);
+            let worked = self.rows.cells.iter().filter(|&&w| w).count();
+            self.rows_worked += worked;
+            self.rows_skipped += grid.n[1] * grid.n[2] - worked;
             let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper, face_volumes.as_deref_mut(), planes);
             report.clipped_volume += clipped;
             report.outflow_volume += outflow;
@@ -132,9 +189,9 @@ impl Mules {
         report
     }
 
-    /// One bounded sub-step on the cells of z-planes `planes` (first, last; the others hold
-    /// none of the phase and take none) and their faces; returns (volume clipped, volume
-    /// out through open faces), m³.
+    /// One bounded sub-step on the cells of the rows marked in `self.rows` (which lie in the
+    /// z-planes `planes` = (first, last); the others hold none of the phase and take none)
+    /// and their faces; returns (volume clipped, volume out through open faces), m³.
     #[allow(clippy::too_many_arguments)]
     fn sub_step(
         &mut self,
@@ -150,6 +207,7 @@ impl Mules {
         // cell plane's high z-faces are in plane last + 1)
         let cell_planes = planes.0..planes.1 + 1;
         let face_planes = planes.0..planes.1 + 2;
+        let rows = &self.rows;
         let n = grid.n;
         let s = grid.stride();
         let vol = grid.cell_volume();
@@ -159,6 +217,9 @@ impl Mules {
         let anti = [SharedMut(self.anti[0].as_mut_ptr()), SharedMut(self.anti[1].as_mut_ptr()), SharedMut(self.anti[2].as_mut_ptr())];
         face_planes.clone().into_par_iter().for_each(|k| {
             for j in 0..=n[1] {
+                if !rows.faces(j, k) {
+                    continue;
+                }
                 for i in 0..=n[0] {
                     let ijk = [i, j, k];
                     let c = grid.idx(i, j, k);
@@ -211,6 +272,9 @@ impl Mules {
             .map(|k| {
                 let mut out = 0.0;
                 for j in 0..n[1] {
+                    if !rows.cell(j, k) {
+                        continue;
+                    }
                     let row = grid.row(j, k);
                     for c in row.clone() {
                         let ijk = [c - row.start, j, k];
@@ -269,6 +333,9 @@ impl Mules {
             let (rp, rm) = (&self.r_plus, &self.r_minus);
             face_planes.clone().into_par_iter().for_each(|k| {
                 for j in 0..=n[1] {
+                    if !rows.faces(j, k) {
+                        continue;
+                    }
                     for i in 0..=n[0] {
                         let c = grid.idx(i, j, k);
                         // SAFETY: face (a, c) is written by this task only.
@@ -295,6 +362,9 @@ impl Mules {
                 let anti = &self.anti[a];
                 face_planes.clone().into_par_iter().for_each(|k| {
                     for j in 0..=n[1] {
+                        if !rows.faces(j, k) {
+                            continue;
+                        }
                         for i in 0..=n[0] {
                             let ijk = [i, j, k];
                             if ijk[b1] >= n[b1] || ijk[b2] >= n[b2] {
@@ -328,6 +398,9 @@ impl Mules {
         let (low, anti) = (&self.low, &self.anti);
         cell_planes.clone().into_par_iter().for_each(|k| {
             for j in 0..n[1] {
+                if !rows.cell(j, k) {
+                    continue;
+                }
                 for c in grid.row(j, k) {
                     let net = anti[0][c] - anti[0][c + s[0]] + anti[1][c] - anti[1][c + s[1]] + anti[2][c] - anti[2][c + s[2]];
                     // SAFETY: plane k of alpha is written by this task only; alpha is not read.
@@ -338,7 +411,7 @@ impl Mules {
         // The limiter bounds the antidiffusive part; the upwind part can still overshoot a
         // cell's cap (the vapour's cap 1 − α_metal moves with the metal): pass overshoots
         // and undershoots on to the neighbours, and clip only what is left.
-        (restore_bounds_in(grid, alpha, upper, cell_planes), outflow)
+        (restore_bounds_in(grid, alpha, upper, cell_planes, Some(&rows.cells)), outflow)
     }
 }
 
@@ -361,13 +434,14 @@ pub struct MulesReport {
 /// out of bounds. Returns the clipped volume, m³ (positive: added). Serial over the (few)
 /// offending cells, in grid order: deterministic for any thread count.
 pub fn restore_bounds(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>) -> f64 {
-    restore_bounds_in(grid, alpha, upper, 0..grid.n[2])
+    restore_bounds_in(grid, alpha, upper, 0..grid.n[2], None)
 }
 
 /// [`restore_bounds`] for a field whose cells out of bounds all lie in the z-planes
-/// `planes`: those are searched and clipped (what is passed on to cells beyond stays in
-/// their bounds).
-fn restore_bounds_in(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>, planes: std::ops::Range<usize>) -> f64 {
+/// `planes`, and there in the rows (j, k) marked in `rows` (at j + ny k; None: every row):
+/// those are searched and clipped, and so are the rows the transfers reach (whose cells
+/// take at most their room, but to the rounding).
+fn restore_bounds_in(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>, planes: std::ops::Range<usize>, rows: Option<&[bool]>) -> f64 {
     const TOL: f64 = 1e-14;
     /// Cells searched from one offending cell before what is left of its excess is clipped.
     const REACH: usize = 4096;
@@ -402,6 +476,9 @@ fn restore_bounds_in(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>, plan
             .flat_map_iter(|k| {
                 let mut v = Vec::new();
                 for j in 0..n[1] {
+                    if rows.is_some_and(|r| !r[j + n[1] * k]) {
+                        continue;
+                    }
                     for (i, c) in grid.row(j, k).enumerate() {
                         if a[c] > cap(c) + TOL || a[c] < -TOL {
                             v.push(([i, j, k], c));
@@ -415,6 +492,7 @@ fn restore_bounds_in(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>, plan
     // the planes to clip: those given, and any a transfer reached (whose cells take at most
     // their room, but to the rounding)
     let (mut clip_first, mut clip_last) = (planes.start, planes.end);
+    let mut clip_rows = rows.map(|r| r.to_vec());
     if !bad.is_empty() {
         // the offending cell that last reached a cell (the search's visited marks)
         let mut reached = vec![u32::MAX; alpha.len()];
@@ -452,6 +530,9 @@ fn restore_bounds_in(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>, plan
                         alpha[q] += if over { share } else { -share };
                         clip_first = clip_first.min(q_ijk[2]);
                         clip_last = clip_last.max(q_ijk[2] + 1);
+                        if let Some(r) = clip_rows.as_mut() {
+                            r[q_ijk[1] + n[1] * q_ijk[2]] = true;
+                        }
                     }
                     left -= moved;
                 }
@@ -467,6 +548,9 @@ fn restore_bounds_in(grid: &Grid, alpha: &mut [f64], upper: Option<&[f64]>, plan
         }
         let (p0, mut clipped) = (grid.plane_start(k), 0.0);
         for j in 0..n[1] {
+            if clip_rows.as_ref().is_some_and(|r| !r[j + n[1] * k]) {
+                continue;
+            }
             for c in grid.row(j, k) {
                 let bounded = plane[c - p0].clamp(0.0, cap(c));
                 clipped += (bounded - plane[c - p0]) * vol;
@@ -533,95 +617,123 @@ mod tests {
         assert!((alpha[c] - 0.1).abs() < 1e-15);
     }
 
-    /// The sub-steps work only on the planes that hold the vapour (and one either side):
-    /// a vapour blob swept by a vortex over a metal plate (cap 0 in the plate), with a source
-    /// beside the plate's surface, gives the same fractions and face volumes as sub-steps over
-    /// the whole domain, while the planes of the plate below are skipped.
+    /// The sub-steps work only on the rows that hold the vapour (and their neighbour rows):
+    /// a vapour blob swept by a vortex in x–z and a drift in y over a metal plate (cap 0 in
+    /// the plate), with a source beside the plate's surface, gives the same fractions, face
+    /// volumes and clipped volume as sub-steps over the whole domain, with y periodic (the
+    /// blob across the seam) or walled, while the rows of the plate below and of the empty
+    /// gas are skipped.
     #[test]
-    fn planes_without_the_phase_are_left_out_exactly() {
-        let (nx, ny, nz) = (14, 6, 24);
-        let h = 1e-6;
-        let g = Grid::new([nx, ny, nz], h, [0.0; 3], [false, true, false], 2);
-        // the plate: planes 0–7 full of metal, plane 8 half (the vapour's cap 1 − α_metal)
-        let mut upper = g.filled(1.0);
-        for k in 0..9 {
-            for j in 0..ny {
-                for c in g.row(j, k) {
-                    upper[c] = if k < 8 { 0.0 } else { 0.5 };
-                }
-            }
-        }
-        // the vapour: a blob in planes 12–15
-        let mut alpha = g.zeros();
-        for k in 12..16 {
-            for j in 0..ny {
-                for (i, c) in g.row(j, k).enumerate() {
-                    if (4..9).contains(&i) {
-                        alpha[c] = 0.3 + 0.05 * (k - 12) as f64;
+    fn rows_without_the_phase_are_left_out_exactly() {
+        for periodic_y in [true, false] {
+            let (nx, ny, nz) = (14, 10, 24);
+            let h = 1e-6;
+            let g = Grid::new([nx, ny, nz], h, [0.0; 3], [false, periodic_y, false], 2);
+            // the plate: planes 0–7 full of metal, plane 8 half (the vapour's cap 1 − α_metal)
+            let mut upper = g.filled(1.0);
+            for k in 0..9 {
+                for j in 0..ny {
+                    for c in g.row(j, k) {
+                        upper[c] = if k < 8 { 0.0 } else { 0.5 };
                     }
                 }
             }
-        }
-        // a divergence-free vortex in the x–z plane from a stream function on the cell
-        // corners, zero on the walls: φ_x = ψ(k + 1) − ψ(k), φ_z = ψ(i) − ψ(i + 1) (× h, m³/s)
-        let psi = |i: usize, k: usize| {
-            let (x, z) = (i as f64 / nx as f64, (k as f64 - 8.0) / (nz as f64 - 8.0));
-            if k < 8 {
-                0.0
-            } else {
-                (std::f64::consts::PI * x).sin().powi(2) * (std::f64::consts::PI * z).sin().powi(2)
-            }
-        };
-        let speed = 2.0; // m/s
-        let mut flux = [g.zeros(), g.zeros(), g.zeros()];
-        for k in 0..=nz {
-            for j in 0..ny {
-                for i in 0..=nx {
-                    let c = g.idx(i, j, k);
-                    if k < nz {
-                        flux[0][c] = speed * h * h * (psi(i, k + 1) - psi(i, k));
-                    }
-                    if i < nx {
-                        flux[2][c] = speed * h * h * (psi(i, k) - psi(i + 1, k));
+            // the vapour: a blob in planes 12–15 and rows 9, 0, 1 (across the periodic seam)
+            let mut alpha = g.zeros();
+            for k in 12..16 {
+                for j in [9, 0, 1] {
+                    for (i, c) in g.row(j, k).enumerate() {
+                        if (4..9).contains(&i) {
+                            alpha[c] = 0.3 + 0.05 * (k - 12) as f64;
+                        }
                     }
                 }
             }
-        }
-        let dt = 1.2 * h / speed; // several sub-steps a step
-        let run = |whole: bool| {
-            let mut m = Mules::new(&g);
-            m.whole_domain = whole;
-            let mut a = alpha.clone();
-            let mut faces = [g.zeros(), g.zeros(), g.zeros()];
-            let mut all_faces = Vec::new();
-            let mut clipped = 0.0;
-            for _ in 0..12 {
-                // a source in the first cell above the plate's surface
-                let mut sources = vec![(g.idx(7, 2, 9), 2e5, 0.0)];
-                let r = m.step(&g, &mut a, &flux, dt, Some(&upper), Some(&mut faces), &mut sources);
-                clipped += r.clipped_volume;
-                all_faces.push(faces.clone());
-            }
-            (a, all_faces, clipped, m.planes_skipped, m.planes_worked)
-        };
-        let (whole, whole_faces, whole_clipped, _, _) = run(true);
-        let (part, part_faces, part_clipped, skipped, worked) = run(false);
-        assert!(skipped > worked / 4, "skipped {skipped} plane-sub-steps of {}", skipped + worked);
-        for k in 0..nz {
-            for j in 0..ny {
-                for c in g.row(j, k) {
-                    assert!(part[c] == whole[c], "cell ({}, {j}, {k}): {} against {}", c - g.row(j, k).start, part[c], whole[c]);
+            // a divergence-free vortex in the x–z plane from a stream function on the cell
+            // corners, zero on the walls: φ_x = ψ(k + 1) − ψ(k), φ_z = ψ(i) − ψ(i + 1) (× h),
+            // and above the plate a drift along y (uniform if periodic, else zero at the walls)
+            let psi = |i: usize, k: usize| {
+                let (x, z) = (i as f64 / nx as f64, (k as f64 - 8.0) / (nz as f64 - 8.0));
+                if k < 8 {
+                    0.0
+                } else {
+                    (std::f64::consts::PI * x).sin().powi(2) * (std::f64::consts::PI * z).sin().powi(2)
+                }
+            };
+            let speed = 2.0; // m/s
+            let mut flux = [g.zeros(), g.zeros(), g.zeros()];
+            for k in 0..=nz {
+                for j in 0..=ny {
+                    for i in 0..=nx {
+                        let c = g.idx(i, j, k);
+                        if k < nz && j < ny {
+                            flux[0][c] = speed * h * h * (psi(i, k + 1) - psi(i, k));
+                        }
+                        if i < nx && j < ny {
+                            flux[2][c] = speed * h * h * (psi(i, k) - psi(i + 1, k));
+                        }
+                        if i < nx && (9..nz).contains(&k) {
+                            let shape = if periodic_y { 1.0 } else { (std::f64::consts::PI * j as f64 / ny as f64).sin() };
+                            flux[1][c] = 0.7 * speed * h * h * shape;
+                        }
+                    }
                 }
             }
-        }
-        for (step, (p, w)) in part_faces.iter().zip(&whole_faces).enumerate() {
-            for a in 0..3 {
-                assert!(p[a].iter().zip(&w[a]).all(|(x, y)| x == y), "face volumes of step {step}, axis {a}");
+            let dt = 1.2 * h / speed; // several sub-steps a step
+            let run = |whole: bool| {
+                let mut m = Mules::new(&g);
+                m.whole_domain = whole;
+                let mut a = alpha.clone();
+                let mut faces = [g.zeros(), g.zeros(), g.zeros()];
+                let mut all_faces = Vec::new();
+                let mut clipped = 0.0;
+                for step in 0..12 {
+                    if step == 6 {
+                        // the melt takes some rows over (their vapour gone): rows beside
+                        // them are worked while they are not, and their faces must not keep
+                        // the last sub-step's fluxes; across the periodic seam, row 0 is
+                        // worked for row 9's sake alone
+                        for k in 8..nz {
+                            for j in [0, 1, 5, 6, 7] {
+                                a[g.row(j, k)].iter_mut().for_each(|v| *v = 0.0);
+                            }
+                        }
+                        for k in 16..19 {
+                            for j in 0..ny {
+                                a[g.row(j, k)].iter_mut().for_each(|v| *v = 0.0);
+                            }
+                        }
+                    }
+                    // a source in the first cell above the plate's surface
+                    let mut sources = vec![(g.idx(7, 4, 9), 2e5, 0.0)];
+                    let r = m.step(&g, &mut a, &flux, dt, Some(&upper), Some(&mut faces), &mut sources);
+                    clipped += r.clipped_volume;
+                    all_faces.push(faces.clone());
+                }
+                (a, all_faces, clipped, m.rows_skipped, m.rows_worked)
+            };
+            let (whole, whole_faces, whole_clipped, _, _) = run(true);
+            let (part, part_faces, part_clipped, skipped, worked) = run(false);
+            assert!(skipped > worked / 2, "skipped {skipped} row-sub-steps of {}", skipped + worked);
+            for k in 0..nz {
+                for j in 0..ny {
+                    for c in g.row(j, k) {
+                        let i = c - g.row(j, k).start;
+                        assert!(part[c] == whole[c], "periodic y {periodic_y}, cell ({i}, {j}, {k}): {} against {}", part[c], whole[c]);
+                    }
+                }
             }
+            for (step, (p, w)) in part_faces.iter().zip(&whole_faces).enumerate() {
+                for a in 0..3 {
+                    assert!(p[a].iter().zip(&w[a]).all(|(x, y)| x == y), "periodic y {periodic_y}: face volumes of step {step}, axis {a}");
+                }
+            }
+            assert_eq!(part_clipped, whole_clipped);
+            // the vapour reached the plate's surface, where the plate caps it, and drifted
+            // along y into rows it did not hold
+            assert!((9..12).any(|k| (0..ny).any(|j| g.row(j, k).any(|c| part[c] > 1e-3))));
+            assert!((0..8).all(|k| (0..ny).all(|j| g.row(j, k).all(|c| part[c] == 0.0))));
+            assert!((9..nz).any(|k| g.row(4, k).any(|c| part[c] > 1e-3)), "periodic y {periodic_y}: no drift along y");
         }
-        assert_eq!(part_clipped, whole_clipped);
-        // the vapour reached the plate's surface, where the plate caps it
-        assert!((9..12).any(|k| g.row(3, k).any(|c| part[c] > 1e-3)));
-        assert!((0..8).all(|k| g.row(3, k).all(|c| part[c] == 0.0)));
     }
 }
