@@ -31,6 +31,9 @@ pub const RESUMABLE_CHANGES: [&str; 4] = ["title", "time.end", "output", "solver
 const FIXED_OUTPUTS: [&str; 1] = ["output.fields"];
 /// Keys of `[time]` a resumed run may change besides `time.end`.
 const TIME_CONTROLS: [&str; 6] = ["max_dt", "max_courant", "max_gas_courant", "metal_sub_cycles", "output_every", "max_beam_travel"];
+/// Other numerical controls a resumed run may change (how the fields are advanced, not
+/// what they hold).
+const NUMERICAL_CONTROLS: [&str; 1] = ["vof.vapor_mules"];
 
 /// Why the case of a resumed run cannot continue a checkpoint.
 #[derive(Debug, thiserror::Error)]
@@ -38,7 +41,7 @@ pub enum ResumeError {
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
     #[error(
-        "the case differs from the one the checkpoint was written with in {}; a resumed run may change only time.end, time.max_dt, time.max_courant, time.max_gas_courant, time.metal_sub_cycles, time.max_beam_travel, time.output_every, [output] (but output.fields), [solver] and the title",
+        "the case differs from the one the checkpoint was written with in {}; a resumed run may change only time.end, time.max_dt, time.max_courant, time.max_gas_courant, time.metal_sub_cycles, time.max_beam_travel, time.output_every, vof.vapor_mules, [output] (but output.fields), [solver] and the title",
         .0.join(", ")
     )]
     CaseChanged(Vec<String>),
@@ -73,7 +76,7 @@ fn allowed(path: &str) -> bool {
     if RESUMABLE_CHANGES.iter().any(|k| path == *k || path.starts_with(&format!("{k}."))) {
         return true;
     }
-    path.strip_prefix("time.").is_some_and(|k| TIME_CONTROLS.contains(&k))
+    NUMERICAL_CONTROLS.contains(&path) || path.strip_prefix("time.").is_some_and(|k| TIME_CONTROLS.contains(&k))
 }
 
 fn diff(path: &str, a: &toml::Value, b: &toml::Value, out: &mut Vec<String>) {

@@ -558,6 +558,7 @@ impl Simulation {
         });
         let moving_before = (flow.is_some() || prescribed.is_some()).then(|| MovingFields::of(&state));
         let mut vof = Vof::new(&g, setup.scheme);
+        vof.vapor_implicit = c.vof.vapor_mules == crate::case::VaporMules::Implicit;
         vof.sub_cycle_metal(c.time.max_courant, c.time.metal_sub_cycles as usize);
         if c.physics.thermal && (flow.is_some() || prescribed.is_some()) {
             // the energy moves with each phase's face volumes

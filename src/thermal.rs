@@ -316,20 +316,39 @@ fn settle_flow_through<I: Iterator<Item = usize>>(
     value: impl Fn(usize, &[Vec<f64>; 3]) -> f64,
     leaving: &mut [Vec<f64>; 3],
 ) {
-    let index: std::collections::HashMap<(usize, usize), usize> = through.iter().enumerate().map(|(i, &(c, _, p))| ((c, p), i)).collect();
-    let mut downstream = vec![Vec::new(); through.len()];
+    // the entries by (cell, phase), for the upstream lookups (a sorted list: the energy
+    // advection lists them in that order already)
+    let mut index: Vec<(usize, usize, usize)> = through.iter().enumerate().map(|(i, &(c, _, p))| (c, p, i)).collect();
+    index.sort_unstable();
+    let find = |c: usize, p: usize| index.binary_search_by(|&(ic, ip, _)| (ic, ip).cmp(&(c, p))).ok().map(|at| index[at].2);
+    // the links (upstream entry j, downstream entry i), then each entry's downstream
+    // entries in one flat list (from[j]..from[j + 1])
+    let mut links: Vec<(u32, u32)> = Vec::new();
     let mut waiting = vec![0u32; through.len()];
     for (i, &(_, _, p)) in through.iter().enumerate() {
         for up in upstream_cells(i) {
-            if let Some(&j) = index.get(&(up, p)) {
+            if let Some(j) = find(up, p) {
                 // (a cell that is its own upstream, across a periodic axis one cell wide,
                 // keeps its first estimate)
                 if j != i {
-                    downstream[j].push(i);
+                    links.push((j as u32, i as u32));
                     waiting[i] += 1;
                 }
             }
         }
+    }
+    let mut from = vec![0usize; through.len() + 1];
+    for &(j, _) in &links {
+        from[j as usize + 1] += 1;
+    }
+    for j in 0..through.len() {
+        from[j + 1] += from[j];
+    }
+    let mut downstream = vec![0u32; links.len()];
+    let mut fill = from.clone();
+    for &(j, i) in &links {
+        downstream[fill[j as usize]] = i;
+        fill[j as usize] += 1;
     }
     let mut ready: Vec<usize> = (0..through.len()).filter(|&i| waiting[i] == 0).collect();
     let mut settled = vec![false; through.len()];
@@ -337,7 +356,8 @@ fn settle_flow_through<I: Iterator<Item = usize>>(
         let (c, _, p) = through[i];
         leaving[p][c] = value(i, leaving);
         settled[i] = true;
-        for &d in &downstream[i] {
+        for &d in &downstream[from[i]..from[i + 1]] {
+            let d = d as usize;
             waiting[d] -= 1;
             if waiting[d] == 0 {
                 ready.push(d);

@@ -115,6 +115,7 @@ pub const KEYS: &[KeyDoc] = &[
     k("flow.center", "m", "required for rotation", "any", "Centre of the rotation."),
     k("flow.axis", "", "\"z\"", "\"x\", \"y\", \"z\"", "Rotation axis."),
     k("vof.scheme", "", "\"auto\"", "\"auto\", \"isoadvector\", \"mules\"", "Phase advection: geometric isoAdvector where the step Courant number is ≤ 1 and sub-cycled MULES above (auto), or one of them forced. The vapour uses MULES unless isoadvector is forced."),
+    k("vof.vapor_mules", "", "\"sub-cycled\"", "\"sub-cycled\", \"implicit\"", "How MULES advances the vapour above Courant 0.5: in explicit sub-steps of Courant ≤ 0.5 each (sub-cycled, interFoam's nAlphaSubCycles), or in one semi-implicit step at any Courant number, an implicit upwind predictor solved by Gauss–Seidel sweeps and one correction by Zalesak-limited antidiffusive fluxes (implicit, interFoam's MULESCorr; the paper's \"implicit MULES\" for the vapour, DESIGN.md). The vapour only (a forced vof.scheme = \"mules\" metal stays sub-cycled). docs/performance.md, \"Semi-implicit MULES for the vapour\"."),
     k("output.fields", "", "true", "bool", "Write fields.pvd and fields/*.vti."),
     k("output.plots", "", "true", "bool", "Write plots/*.png at the end."),
     k("output.precision", "", "\"single\"", "\"single\", \"double\"", "Float width of the .vti arrays."),

@@ -687,6 +687,20 @@ pub enum PrescribedKind {
 pub struct VofSection {
     #[serde(default)]
     pub scheme: SchemeChoice,
+    #[serde(default)]
+    pub vapor_mules: VaporMules,
+}
+
+/// `[vof] vapor_mules`: how MULES advances the vapour above Courant 0.5.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum VaporMules {
+    /// Explicit sub-steps of Courant ≤ 0.5 each (interFoam's nAlphaSubCycles).
+    #[default]
+    SubCycled,
+    /// One semi-implicit step: implicit upwind predictor and one limited correction
+    /// (interFoam's MULESCorr).
+    Implicit,
 }
 
 /// `[vof] scheme`.

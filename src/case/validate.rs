@@ -643,6 +643,12 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
             ),
         );
     }
+    if case.vof.vapor_mules == VaporMules::Implicit && case.vof.scheme == SchemeChoice::Isoadvector {
+        warnings.push(
+            "vof.vapor_mules = \"implicit\" has no effect with vof.scheme = \"isoadvector\" (the vapour is advected by isoAdvector)"
+                .to_string(),
+        );
+    }
     let scheme = match case.vof.scheme {
         SchemeChoice::Auto => Scheme::Auto,
         SchemeChoice::Isoadvector => Scheme::IsoAdvector,

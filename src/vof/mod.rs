@@ -56,6 +56,9 @@ pub struct MulesRows {
     pub worked: u64,
     /// Rows left out: none of the phase in them or their neighbour rows.
     pub skipped: u64,
+    /// Gauss–Seidel sweeps of the semi-implicit steps' predictors (`vof.vapor_mules =
+    /// "implicit"`; 0 otherwise).
+    pub predictor_sweeps: u64,
 }
 
 /// The mass transfer of evaporation over a step (Eq. 18's sources ṁ_i/ρ_i), on the cells
@@ -71,6 +74,9 @@ pub struct MassTransfer<'a> {
 /// Advection scratch space and scheme choice.
 pub struct Vof {
     pub scheme: Scheme,
+    /// The vapour's MULES in one semi-implicit step ([`Mules::step_implicit`],
+    /// `vof.vapor_mules = "implicit"`) instead of explicit sub-steps.
+    pub vapor_implicit: bool,
     iso: IsoAdvector,
     mules: Mules,
     upper: Vec<f64>,
@@ -93,6 +99,7 @@ impl Vof {
     pub fn new(grid: &Grid, scheme: Scheme) -> Self {
         Vof {
             scheme,
+            vapor_implicit: false,
             iso: IsoAdvector::new(grid),
             mules: Mules::new(grid),
             upper: grid.zeros(),
@@ -114,7 +121,11 @@ impl Vof {
     /// The MULES sub-steps' rows of cells worked and skipped since [`Vof::new`]
     /// (row-sub-steps; a row skipped holds none of the phase, nor do its neighbour rows).
     pub fn mules_rows(&self) -> MulesRows {
-        MulesRows { worked: self.mules.rows_worked as u64, skipped: self.mules.rows_skipped as u64 }
+        MulesRows {
+            worked: self.mules.rows_worked as u64,
+            skipped: self.mules.rows_skipped as u64,
+            predictor_sweeps: self.mules.predictor_sweeps as u64,
+        }
     }
 
     /// Keeps the phase volumes through the faces of every step (see `face_volumes`).
@@ -243,7 +254,11 @@ impl Vof {
             } else {
                 // the vapour formed enters within the sub-steps (Eq. 18's source)
                 let mut sources: Vec<(usize, f64, f64)> = self.transfer.iter().map(|&(c, _, added)| (c, added / dt, 0.0)).collect();
-                let r = self.mules.step(grid, vapor, flux, dt, Some(&self.upper), faces.as_mut().map(|f| &mut f[1]), &mut sources);
+                let r = if self.vapor_implicit {
+                    self.mules.step_implicit(grid, vapor, flux, dt, Some(&self.upper), faces.as_mut().map(|f| &mut f[1]), &mut sources)
+                } else {
+                    self.mules.step(grid, vapor, flux, dt, Some(&self.upper), faces.as_mut().map(|f| &mut f[1]), &mut sources)
+                };
                 report.vapor_clipped = r.clipped_volume;
                 report.vapor_outflow = r.outflow_volume;
                 for (entry, &(_, _, added)) in self.transfer.iter_mut().zip(&sources) {

@@ -24,6 +24,20 @@
 //! neighbour rows; the others keep their zeros. For the vapour of a keyhole that leaves out
 //! the plate beside and below the keyhole, and the result is the same as over the whole
 //! domain (unit test `rows_without_the_phase_are_left_out_exactly`).
+//!
+//! **Semi-implicit MULES** ([`Mules::step_implicit`], OpenFOAM's `MULESCorr`; the
+//! "implicit MULES" of DESIGN.md for the vapour). Instead of ⌈Co/0.5⌉ explicit sub-steps,
+//! one step of any Courant number in two parts:
+//!
+//! ```text
+//!   (α_P − α⁰) V/Δt + Σ_out φ α_P − Σ_in φ α_P,upwind = S V      (implicit upwind predictor)
+//!   α = α_P − Δt/V Σ_f λ_f (F_H(α_P) − F_L(α_P))                (one limited correction)
+//! ```
+//!
+//! The predictor is an M-matrix (diagonal 1 + Δt/V Σ_out φ), solved by Gauss–Seidel sweeps
+//! in alternating order; its fluxes are then re-applied explicitly from α⁰, so the volume is
+//! conserved to rounding whatever the sweeps left. Zalesak's limiter over the whole step
+//! keeps the correction within the predictor's local extrema at any Courant number.
 
 use crate::grid::{Grid, SharedMut};
 use rayon::prelude::*;
@@ -46,7 +60,18 @@ pub struct Mules {
     pub rows_worked: usize,
     pub rows_skipped: usize,
     rows: Rows,
+    /// The implicit step's start values α⁰ + Δt S (its right-hand side).
+    start: Vec<f64>,
+    /// Gauss–Seidel sweeps of the implicit predictor since [`Mules::new`].
+    pub predictor_sweeps: usize,
 }
+
+/// Largest change of a cell in the last Gauss–Seidel sweep of the implicit predictor at
+/// which it counts as solved (the fluxes are re-applied from α⁰ after, so the volume is
+/// conserved exactly; this bounds how far α_P may sit from its cap or from 0).
+const PREDICTOR_TOLERANCE: f64 = 1e-12;
+/// Most sweeps of the implicit predictor.
+const PREDICTOR_SWEEPS: usize = 200;
 
 /// The rows of cells along x, (j, k), that a sub-step works on.
 struct Rows {
@@ -95,6 +120,8 @@ impl Mules {
                 held: vec![false; grid.n[1] * grid.n[2]],
                 cells: vec![false; grid.n[1] * grid.n[2]],
             },
+            start: grid.zeros(),
+            predictor_sweeps: 0,
         }
     }
 
@@ -167,7 +194,7 @@ impl Mules {
             let worked = self.rows.cells.iter().filter(|&&w| w).count();
             self.rows_worked += worked;
             self.rows_skipped += grid.n[1] * grid.n[2] - worked;
-            let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper, face_volumes.as_deref_mut(), planes);
+            let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper, face_volumes.as_deref_mut(), planes, None);
             report.clipped_volume += clipped;
             report.outflow_volume += outflow;
             // volume sources (cell, rate (1/s), added so far): a share each sub-step, so that
@@ -189,9 +216,61 @@ impl Mules {
         report
     }
 
+    /// Advances `alpha` by `dt` (s) in one semi-implicit step (module doc: the implicit
+    /// upwind predictor, then one correction by the limited antidiffusive fluxes), whatever
+    /// the Courant number. Arguments and results as [`Mules::step`]; the sources enter the
+    /// predictor whole, and `sub_steps` is 1.
+    pub fn step_implicit(
+        &mut self,
+        grid: &Grid,
+        alpha: &mut [f64],
+        flux: &[Vec<f64>; 3],
+        dt: f64,
+        upper: Option<&[f64]>,
+        mut face_volumes: Option<&mut [Vec<f64>; 3]>,
+        sources: &mut [(usize, f64, f64)],
+    ) -> MulesReport {
+        let mut report = MulesReport { sub_steps: 1, ..Default::default() };
+        if let Some(fv) = face_volumes.as_deref_mut() {
+            for f in fv.iter_mut() {
+                f.iter_mut().for_each(|v| *v = 0.0);
+            }
+        }
+        // (1) the predictor's right-hand side α⁰ + Δt S, and its Gauss–Seidel solution
+        let mut start = std::mem::take(&mut self.start);
+        start.copy_from_slice(alpha);
+        for (c, rate, added) in sources.iter_mut() {
+            start[*c] += *rate * dt;
+            *added += *rate * dt;
+        }
+        let sweeps = implicit_upwind(grid, alpha, &start, flux, dt);
+        self.predictor_sweeps += sweeps;
+        report.predictor_sweeps = sweeps;
+        grid.fill_zero_gradient_halos(alpha);
+        // (2) the fluxes of α_P from α⁰ (exact conservation), and the limited correction
+        match self.mark_rows(grid, alpha, sources) {
+            None => self.rows_skipped += grid.n[1] * grid.n[2],
+            Some(planes) => {
+                let worked = self.rows.cells.iter().filter(|&&w| w).count();
+                self.rows_worked += worked;
+                self.rows_skipped += grid.n[1] * grid.n[2] - worked;
+                let (clipped, outflow) = self.sub_step(grid, alpha, flux, dt, upper, face_volumes, planes, Some(&start));
+                report.clipped_volume = clipped;
+                report.outflow_volume = outflow;
+            }
+        }
+        self.start = start;
+        grid.fill_zero_gradient_halos(alpha);
+        report
+    }
+
     /// One bounded sub-step on the cells of the rows marked in `self.rows` (which lie in the
     /// z-planes `planes` = (first, last); the others hold none of the phase and take none)
     /// and their faces; returns (volume clipped, volume out through open faces), m³.
+    /// Every flux is taken from `alpha`; with `start` (the implicit step's α⁰ + Δt S) the
+    /// low-order update starts from it, so that `alpha` (the implicit predictor α_P) is
+    /// re-taken from its own upwind fluxes before the correction; without, from `alpha`
+    /// (an explicit sub-step).
     #[allow(clippy::too_many_arguments)]
     fn sub_step(
         &mut self,
@@ -202,6 +281,7 @@ impl Mules {
         upper: Option<&[f64]>,
         face_volumes: Option<&mut [Vec<f64>; 3]>,
         planes: (usize, usize),
+        start: Option<&[f64]>,
     ) -> (f64, f64) {
         // the cells' planes, and the planes of their faces (a plane's low faces; the last
         // cell plane's high z-faces are in plane last + 1)
@@ -306,7 +386,7 @@ impl Mules {
                                 }
                             }
                         }
-                        let a_low = alpha_ro[c] + tau / vol * net_low;
+                        let a_low = start.map_or(alpha_ro[c], |s0| s0[c]) + tau / vol * net_low;
                         let cap = upper.map_or(1.0, |u| u[c]);
                         let hi_b = hi_b.min(cap);
                         let lo_b = lo_b.max(0.0);
@@ -419,10 +499,82 @@ impl Mules {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MulesReport {
     pub sub_steps: usize,
+    /// Gauss–Seidel sweeps of the implicit predictor ([`Mules::step_implicit`]; 0 for the
+    /// explicit sub-steps).
+    pub predictor_sweeps: usize,
     /// Volume clipped by the last-resort bounding, m³ (positive: added).
     pub clipped_volume: f64,
     /// Phase volume out through open (outflow) boundary faces, m³.
     pub outflow_volume: f64,
+}
+
+/// Solves the implicit upwind predictor of [`Mules::step_implicit`] in place,
+///
+/// ```text
+///   α_c (1 + Δt/V Σ_out φ) = start_c + Δt/V Σ_in φ α_upwind
+/// ```
+///
+/// (open boundary faces let only ambient gas in, closed ones carry no flux), by
+/// Gauss–Seidel sweeps over the cells, forward and backward in turn (each order carries
+/// the flow along its own directions in one sweep), from `alpha` as the first guess.
+/// Returns the number of sweeps: until no cell changed by more than
+/// [`PREDICTOR_TOLERANCE`] in the last, at most [`PREDICTOR_SWEEPS`]. Serial, so
+/// deterministic for any thread count.
+pub fn implicit_upwind(grid: &Grid, alpha: &mut [f64], start: &[f64], flux: &[Vec<f64>; 3], dt: f64) -> usize {
+    let n = grid.n;
+    let s = grid.stride();
+    let k_dt = dt / grid.cell_volume();
+    // the neighbour across the low or high face of cell c along a (None: a boundary face)
+    let across = |c: usize, ijk: [usize; 3], a: usize, high: bool| -> Option<usize> {
+        let edge = if high { ijk[a] + 1 == n[a] } else { ijk[a] == 0 };
+        match (edge, grid.periodic[a], high) {
+            (false, _, true) => Some(c + s[a]),
+            (false, _, false) => Some(c - s[a]),
+            (true, true, true) => Some(c - (n[a] - 1) * s[a]),
+            (true, true, false) => Some(c + (n[a] - 1) * s[a]),
+            (true, false, _) => None,
+        }
+    };
+    let solve = |alpha: &[f64], c: usize, ijk: [usize; 3]| -> f64 {
+        let (mut inflow, mut outflow) = (0.0, 0.0);
+        for a in 0..3 {
+            let (lo, hi) = (flux[a][c], flux[a][c + s[a]]);
+            if lo > 0.0 {
+                inflow += across(c, ijk, a, false).map_or(0.0, |q| lo * alpha[q]);
+            } else {
+                outflow -= lo;
+            }
+            if hi < 0.0 {
+                inflow -= across(c, ijk, a, true).map_or(0.0, |q| hi * alpha[q]);
+            } else {
+                outflow += hi;
+            }
+        }
+        (start[c] + k_dt * inflow) / (1.0 + k_dt * outflow)
+    };
+    let mut sweeps = 0;
+    loop {
+        let forward = sweeps % 2 == 0;
+        let order = |m: usize, len: usize| if forward { m } else { len - 1 - m };
+        let mut change: f64 = 0.0;
+        for kk in 0..n[2] {
+            let k = order(kk, n[2]);
+            for jj in 0..n[1] {
+                let j = order(jj, n[1]);
+                for ii in 0..n[0] {
+                    let i = order(ii, n[0]);
+                    let c = grid.idx(i, j, k);
+                    let value = solve(alpha, c, [i, j, k]);
+                    change = change.max((value - alpha[c]).abs());
+                    alpha[c] = value;
+                }
+            }
+        }
+        sweeps += 1;
+        if change <= PREDICTOR_TOLERANCE || sweeps >= PREDICTOR_SWEEPS {
+            return sweeps;
+        }
+    }
 }
 
 /// Passes the excess of cells above their cap (`upper`, or 1) on to the nearest cells with
@@ -625,7 +777,7 @@ mod tests {
     /// gas are skipped.
     #[test]
     fn rows_without_the_phase_are_left_out_exactly() {
-        for periodic_y in [true, false] {
+        for (periodic_y, implicit) in [(true, false), (false, false), (true, true), (false, true)] {
             let (nx, ny, nz) = (14, 10, 24);
             let h = 1e-6;
             let g = Grid::new([nx, ny, nz], h, [0.0; 3], [false, periodic_y, false], 2);
@@ -706,7 +858,11 @@ mod tests {
                     }
                     // a source in the first cell above the plate's surface
                     let mut sources = vec![(g.idx(7, 4, 9), 2e5, 0.0)];
-                    let r = m.step(&g, &mut a, &flux, dt, Some(&upper), Some(&mut faces), &mut sources);
+                    let r = if implicit {
+                        m.step_implicit(&g, &mut a, &flux, dt, Some(&upper), Some(&mut faces), &mut sources)
+                    } else {
+                        m.step(&g, &mut a, &flux, dt, Some(&upper), Some(&mut faces), &mut sources)
+                    };
                     clipped += r.clipped_volume;
                     all_faces.push(faces.clone());
                 }
@@ -714,18 +870,29 @@ mod tests {
             };
             let (whole, whole_faces, whole_clipped, _, _) = run(true);
             let (part, part_faces, part_clipped, skipped, worked) = run(false);
-            assert!(skipped > worked / 2, "skipped {skipped} row-sub-steps of {}", skipped + worked);
+            // (the implicit predictor spreads a trace of the phase downstream within a step,
+            // so fewer rows are left empty)
+            let share = if implicit { 4 } else { 2 };
+            assert!(skipped > worked / share, "skipped {skipped} row-sub-steps of {}", skipped + worked);
             for k in 0..nz {
                 for j in 0..ny {
                     for c in g.row(j, k) {
                         let i = c - g.row(j, k).start;
-                        assert!(part[c] == whole[c], "periodic y {periodic_y}, cell ({i}, {j}, {k}): {} against {}", part[c], whole[c]);
+                        assert!(
+                            part[c] == whole[c],
+                            "periodic y {periodic_y}, implicit {implicit}, cell ({i}, {j}, {k}): {} against {}",
+                            part[c],
+                            whole[c]
+                        );
                     }
                 }
             }
             for (step, (p, w)) in part_faces.iter().zip(&whole_faces).enumerate() {
                 for a in 0..3 {
-                    assert!(p[a].iter().zip(&w[a]).all(|(x, y)| x == y), "periodic y {periodic_y}: face volumes of step {step}, axis {a}");
+                    assert!(
+                        p[a].iter().zip(&w[a]).all(|(x, y)| x == y),
+                        "periodic y {periodic_y}, implicit {implicit}: face volumes of step {step}, axis {a}"
+                    );
                 }
             }
             assert_eq!(part_clipped, whole_clipped);
@@ -735,5 +902,200 @@ mod tests {
             assert!((0..8).all(|k| (0..ny).all(|j| g.row(j, k).all(|c| part[c] == 0.0))));
             assert!((9..nz).any(|k| g.row(4, k).any(|c| part[c] > 1e-3)), "periodic y {periodic_y}: no drift along y");
         }
+    }
+
+    /// A bar along x of `nx` cells (periodic, or open at both ends) with a uniform face
+    /// flux of Courant number `co` in a step of 1 s, and a square pulse in cells 5–12.
+    fn bar(nx: usize, periodic: bool, co: f64) -> (Grid, [Vec<f64>; 3], Vec<f64>) {
+        let h = 1e-6;
+        let g = Grid::new([nx, 1, 1], h, [0.0; 3], [periodic, true, true], 2);
+        let mut flux = [g.zeros(), g.zeros(), g.zeros()];
+        for i in 0..=nx {
+            flux[0][g.idx(i, 0, 0)] = co * h * h * h;
+        }
+        let mut alpha = g.zeros();
+        for i in 5..13 {
+            alpha[g.idx(i, 0, 0)] = 1.0;
+        }
+        (g, flux, alpha)
+    }
+
+    /// The implicit upwind predictor solves α_i (1 + c) = α⁰_i + c α_{i−1}: against the
+    /// recurrence itself on an open bar (nothing enters at i = 0) and, on a periodic one,
+    /// against its closed form α_i = Σ_m (c/(1 + c))^m α⁰_{i−m} / (1 + c), at Courant 0.3, 3
+    /// and 9.
+    #[test]
+    fn the_implicit_predictor_solves_the_upwind_recurrence() {
+        for co in [0.3, 3.0, 9.0] {
+            for periodic in [false, true] {
+                let nx = 40;
+                let (g, flux, start) = bar(nx, periodic, co);
+                let mut alpha = start.clone();
+                let sweeps = implicit_upwind(&g, &mut alpha, &start, &flux, 1.0);
+                let at = |i: usize| g.idx(i % nx, 0, 0);
+                let mut worst: f64 = 0.0;
+                let mut previous = 0.0;
+                for i in 0..nx {
+                    let exact = if periodic {
+                        let r = co / (1.0 + co);
+                        (0..4000).map(|m| r.powi(m as i32) * start[at(i + 4000 * nx - m)]).sum::<f64>() / (1.0 + co)
+                    } else {
+                        (start[at(i)] + co * previous) / (1.0 + co)
+                    };
+                    previous = exact;
+                    worst = worst.max((alpha[at(i)] - exact).abs());
+                }
+                assert!(worst < 1e-11, "Courant {co}, periodic {periodic}: off by {worst:e} after {sweeps} sweeps");
+                assert!(sweeps < PREDICTOR_SWEEPS, "Courant {co}, periodic {periodic}: {sweeps} sweeps");
+            }
+        }
+    }
+
+    /// A pulse carried along a periodic bar by the semi-implicit step at Courant 0.4, 2.5 and
+    /// 6 in one step each: its volume is kept to rounding, it stays within [0, 1], and its
+    /// centroid moves with the flow (within 3 % of the distance; the explicit sub-steps,
+    /// within 1 %); the correction keeps it sharper than the predictor alone (the spreads
+    /// are printed: at Courant 2.5 and above the step is nearly as diffusive as the implicit
+    /// upwind predictor, whose variance grows by Co (1 + Co) cells² a step).
+    #[test]
+    fn the_semi_implicit_step_carries_a_pulse_bounded_at_any_courant_number() {
+        let nx = 200;
+        for co in [0.4f64, 2.5, 6.0] {
+            let steps = (60.0 / co).round() as usize;
+            let run = |implicit: bool, correct: bool| {
+                let (g, flux, mut alpha) = bar(nx, true, co);
+                let mut m = Mules::new(&g);
+                let mut faces = [g.zeros(), g.zeros(), g.zeros()];
+                for _ in 0..steps {
+                    if !implicit {
+                        m.step(&g, &mut alpha, &flux, 1.0, None, Some(&mut faces), &mut []);
+                    } else if correct {
+                        m.step_implicit(&g, &mut alpha, &flux, 1.0, None, Some(&mut faces), &mut []);
+                    } else {
+                        let start = alpha.clone();
+                        implicit_upwind(&g, &mut alpha, &start, &flux, 1.0);
+                    }
+                }
+                let row: Vec<f64> = (0..nx).map(|i| alpha[g.idx(i, 0, 0)]).collect();
+                let volume: f64 = row.iter().sum();
+                let centroid = row.iter().enumerate().map(|(i, a)| (i as f64 + 0.5) * a).sum::<f64>() / volume;
+                // the pulse's spread: its second moment about the centroid, cells²
+                let spread = row.iter().enumerate().map(|(i, a)| (i as f64 + 0.5 - centroid).powi(2) * a).sum::<f64>() / volume;
+                let (lo, hi) = row.iter().fold((f64::MAX, f64::MIN), |(l, h), &a| (l.min(a), h.max(a)));
+                (volume, centroid, spread, lo, hi)
+            };
+            let travel = co * steps as f64;
+            let expected = 9.0 + travel;
+            for (implicit, correct, tolerance) in [(false, true, 0.01), (true, true, 0.03), (true, false, 0.03)] {
+                let (volume, centroid, _, lo, hi) = run(implicit, correct);
+                assert!((volume - 8.0).abs() < 1e-11, "Courant {co} ({implicit}, {correct}): volume {volume}");
+                assert!(lo >= -1e-12 && hi <= 1.0 + 1e-12, "Courant {co} ({implicit}, {correct}): [{lo}, {hi}]");
+                assert!(
+                    (centroid - expected).abs() < tolerance * travel,
+                    "Courant {co} ({implicit}, {correct}): centroid {centroid} against {expected}"
+                );
+            }
+            let (_, _, corrected, _, _) = run(true, true);
+            let (_, _, predicted, _, _) = run(true, false);
+            let (_, _, explicit, _, _) = run(false, true);
+            eprintln!("Courant {co}: spread (cells²) explicit {explicit:.2}, semi-implicit {corrected:.2}, predictor alone {predicted:.2} (the pulse's own 5.25)");
+            let share = if co < 1.0 { 0.15 } else { 0.97 };
+            assert!(corrected < share * predicted, "Courant {co}: spread {corrected} against the predictor's {predicted}");
+        }
+    }
+
+    /// The semi-implicit step at Courant 4 on the vortex, drift, capped plate and source of
+    /// `rows_without_the_phase_are_left_out_exactly`: the vapour volume changes by what the
+    /// source adds, less what the bounding clipped, to rounding; the face volumes are the
+    /// step's transport (each cell's change is the net of its faces plus its source, where
+    /// nothing was passed on); every cell stays within [0, cap].
+    #[test]
+    fn the_semi_implicit_step_keeps_volume_and_caps_at_courant_4() {
+        let (nx, ny, nz) = (14, 10, 24);
+        let h = 1e-6;
+        let g = Grid::new([nx, ny, nz], h, [0.0; 3], [false, true, false], 2);
+        let mut upper = g.filled(1.0);
+        for k in 0..9 {
+            for j in 0..ny {
+                for c in g.row(j, k) {
+                    upper[c] = if k < 8 { 0.0 } else { 0.5 };
+                }
+            }
+        }
+        let mut alpha = g.zeros();
+        for k in 12..16 {
+            for j in 0..4 {
+                for (i, c) in g.row(j, k).enumerate() {
+                    if (4..9).contains(&i) {
+                        alpha[c] = 0.6;
+                    }
+                }
+            }
+        }
+        let psi = |i: usize, k: usize| {
+            let (x, z) = (i as f64 / nx as f64, (k as f64 - 8.0) / (nz as f64 - 8.0));
+            if k < 8 {
+                0.0
+            } else {
+                (std::f64::consts::PI * x).sin().powi(2) * (std::f64::consts::PI * z).sin().powi(2)
+            }
+        };
+        let speed = 2.0;
+        let mut flux = [g.zeros(), g.zeros(), g.zeros()];
+        for k in 0..=nz {
+            for j in 0..=ny {
+                for i in 0..=nx {
+                    let c = g.idx(i, j, k);
+                    if k < nz && j < ny {
+                        flux[0][c] = speed * h * h * (psi(i, k + 1) - psi(i, k));
+                    }
+                    if i < nx && j < ny {
+                        flux[2][c] = speed * h * h * (psi(i, k) - psi(i + 1, k));
+                    }
+                    if i < nx && (9..nz).contains(&k) {
+                        flux[1][c] = 0.7 * speed * h * h;
+                    }
+                }
+            }
+        }
+        let mut m = Mules::new(&g);
+        let co_one = crate::vof::isoadvector::courant(&g, &flux, 1.0);
+        let dt = 4.0 / co_one;
+        let vol = g.cell_volume();
+        let (mut added, mut clipped) = (0.0, 0.0);
+        let mut faces = [g.zeros(), g.zeros(), g.zeros()];
+        let mut worst_face_balance: f64 = 0.0;
+        let volume0 = g.sum(&alpha) * vol;
+        for _ in 0..15 {
+            let before = alpha.clone();
+            let source = g.idx(7, 4, 9);
+            let mut sources = vec![(source, 0.05 / dt, 0.0)];
+            let r = m.step_implicit(&g, &mut alpha, &flux, dt, Some(&upper), Some(&mut faces), &mut sources);
+            assert_eq!(r.sub_steps, 1);
+            added += sources[0].2 * vol;
+            clipped += r.clipped_volume;
+            // each cell away from the source and the plate's cap: the net of its faces
+            for k in 10..nz {
+                for j in 0..ny {
+                    for c in g.row(j, k) {
+                        let s = g.stride();
+                        let net: f64 = (0..3).map(|a| faces[a][c] - faces[a][c + s[a]]).sum();
+                        worst_face_balance = worst_face_balance.max(((alpha[c] - before[c]) * vol - net).abs() / vol);
+                    }
+                }
+            }
+            for c in 0..alpha.len() {
+                if g.position(c).iter().zip(g.n).all(|(&p, n)| p < n) {
+                    assert!(alpha[c] >= -1e-12 && alpha[c] <= upper[c] + 1e-12, "{} against cap {}", alpha[c], upper[c]);
+                }
+            }
+        }
+        let volume = g.sum(&alpha) * vol;
+        let error = (volume - volume0 - added - clipped) / (volume0 + added);
+        assert!(error.abs() < 1e-12, "volume error {error:e}");
+        assert!(worst_face_balance < 1e-9, "a cell's change is off its faces' net by {worst_face_balance:e}");
+        assert!(m.predictor_sweeps < 15 * 60, "{} sweeps", m.predictor_sweeps);
+        // the vapour reached the capped surface and drifted along y
+        assert!((9..12).any(|k| (0..ny).any(|j| g.row(j, k).any(|c| alpha[c] > 1e-3))));
     }
 }
