@@ -769,6 +769,57 @@ mod tests {
         assert!((alpha[c] - 0.1).abs() < 1e-15);
     }
 
+    /// The speed of [`plate_under_a_vortex`]'s vortex, m/s.
+    const VORTEX_SPEED: f64 = 2.0;
+
+    /// A 14 × 10 × 24 box of 1 µm cells (y periodic or walled) over a metal plate: the caps
+    /// 1 − α_metal are 0 in planes 0–7 and 0.5 in plane 8. The face fluxes are a
+    /// divergence-free vortex in the x–z plane above the plate, from a stream function on
+    /// the cell corners that is zero on the walls (φ_x = ψ(k + 1) − ψ(k), φ_z = ψ(i) − ψ(i + 1),
+    /// × h), and a drift along y above it (uniform if periodic, else zero at the walls).
+    /// Returns (grid, caps, fluxes).
+    fn plate_under_a_vortex(periodic_y: bool) -> (Grid, Vec<f64>, [Vec<f64>; 3]) {
+        let (nx, ny, nz) = (14, 10, 24);
+        let h = 1e-6;
+        let g = Grid::new([nx, ny, nz], h, [0.0; 3], [false, periodic_y, false], 2);
+        let mut upper = g.filled(1.0);
+        for k in 0..9 {
+            for j in 0..ny {
+                for c in g.row(j, k) {
+                    upper[c] = if k < 8 { 0.0 } else { 0.5 };
+                }
+            }
+        }
+        let psi = |i: usize, k: usize| {
+            let (x, z) = (i as f64 / nx as f64, (k as f64 - 8.0) / (nz as f64 - 8.0));
+            if k < 8 {
+                0.0
+            } else {
+                (std::f64::consts::PI * x).sin().powi(2) * (std::f64::consts::PI * z).sin().powi(2)
+            }
+        };
+        let speed = VORTEX_SPEED;
+        let mut flux = [g.zeros(), g.zeros(), g.zeros()];
+        for k in 0..=nz {
+            for j in 0..=ny {
+                for i in 0..=nx {
+                    let c = g.idx(i, j, k);
+                    if k < nz && j < ny {
+                        flux[0][c] = speed * h * h * (psi(i, k + 1) - psi(i, k));
+                    }
+                    if i < nx && j < ny {
+                        flux[2][c] = speed * h * h * (psi(i, k) - psi(i + 1, k));
+                    }
+                    if i < nx && (9..nz).contains(&k) {
+                        let shape = if periodic_y { 1.0 } else { (std::f64::consts::PI * j as f64 / ny as f64).sin() };
+                        flux[1][c] = 0.7 * speed * h * h * shape;
+                    }
+                }
+            }
+        }
+        (g, upper, flux)
+    }
+
     /// The sub-steps work only on the rows that hold the vapour (and their neighbour rows):
     /// a vapour blob swept by a vortex in x–z and a drift in y over a metal plate (cap 0 in
     /// the plate), with a source beside the plate's surface, gives the same fractions, face
@@ -778,18 +829,9 @@ mod tests {
     #[test]
     fn rows_without_the_phase_are_left_out_exactly() {
         for (periodic_y, implicit) in [(true, false), (false, false), (true, true), (false, true)] {
-            let (nx, ny, nz) = (14, 10, 24);
-            let h = 1e-6;
-            let g = Grid::new([nx, ny, nz], h, [0.0; 3], [false, periodic_y, false], 2);
-            // the plate: planes 0–7 full of metal, plane 8 half (the vapour's cap 1 − α_metal)
-            let mut upper = g.filled(1.0);
-            for k in 0..9 {
-                for j in 0..ny {
-                    for c in g.row(j, k) {
-                        upper[c] = if k < 8 { 0.0 } else { 0.5 };
-                    }
-                }
-            }
+            let (g, upper, flux) = plate_under_a_vortex(periodic_y);
+            let (ny, nz) = (g.n[1], g.n[2]);
+            let (h, speed) = (g.cell, VORTEX_SPEED);
             // the vapour: a blob in planes 12–15 and rows 9, 0, 1 (across the periodic seam)
             let mut alpha = g.zeros();
             for k in 12..16 {
@@ -797,36 +839,6 @@ mod tests {
                     for (i, c) in g.row(j, k).enumerate() {
                         if (4..9).contains(&i) {
                             alpha[c] = 0.3 + 0.05 * (k - 12) as f64;
-                        }
-                    }
-                }
-            }
-            // a divergence-free vortex in the x–z plane from a stream function on the cell
-            // corners, zero on the walls: φ_x = ψ(k + 1) − ψ(k), φ_z = ψ(i) − ψ(i + 1) (× h),
-            // and above the plate a drift along y (uniform if periodic, else zero at the walls)
-            let psi = |i: usize, k: usize| {
-                let (x, z) = (i as f64 / nx as f64, (k as f64 - 8.0) / (nz as f64 - 8.0));
-                if k < 8 {
-                    0.0
-                } else {
-                    (std::f64::consts::PI * x).sin().powi(2) * (std::f64::consts::PI * z).sin().powi(2)
-                }
-            };
-            let speed = 2.0; // m/s
-            let mut flux = [g.zeros(), g.zeros(), g.zeros()];
-            for k in 0..=nz {
-                for j in 0..=ny {
-                    for i in 0..=nx {
-                        let c = g.idx(i, j, k);
-                        if k < nz && j < ny {
-                            flux[0][c] = speed * h * h * (psi(i, k + 1) - psi(i, k));
-                        }
-                        if i < nx && j < ny {
-                            flux[2][c] = speed * h * h * (psi(i, k) - psi(i + 1, k));
-                        }
-                        if i < nx && (9..nz).contains(&k) {
-                            let shape = if periodic_y { 1.0 } else { (std::f64::consts::PI * j as f64 / ny as f64).sin() };
-                            flux[1][c] = 0.7 * speed * h * h * shape;
                         }
                     }
                 }
@@ -1011,49 +1023,14 @@ mod tests {
     /// nothing was passed on); every cell stays within [0, cap].
     #[test]
     fn the_semi_implicit_step_keeps_volume_and_caps_at_courant_4() {
-        let (nx, ny, nz) = (14, 10, 24);
-        let h = 1e-6;
-        let g = Grid::new([nx, ny, nz], h, [0.0; 3], [false, true, false], 2);
-        let mut upper = g.filled(1.0);
-        for k in 0..9 {
-            for j in 0..ny {
-                for c in g.row(j, k) {
-                    upper[c] = if k < 8 { 0.0 } else { 0.5 };
-                }
-            }
-        }
+        let (g, upper, flux) = plate_under_a_vortex(true);
+        let (ny, nz) = (g.n[1], g.n[2]);
         let mut alpha = g.zeros();
         for k in 12..16 {
             for j in 0..4 {
                 for (i, c) in g.row(j, k).enumerate() {
                     if (4..9).contains(&i) {
                         alpha[c] = 0.6;
-                    }
-                }
-            }
-        }
-        let psi = |i: usize, k: usize| {
-            let (x, z) = (i as f64 / nx as f64, (k as f64 - 8.0) / (nz as f64 - 8.0));
-            if k < 8 {
-                0.0
-            } else {
-                (std::f64::consts::PI * x).sin().powi(2) * (std::f64::consts::PI * z).sin().powi(2)
-            }
-        };
-        let speed = 2.0;
-        let mut flux = [g.zeros(), g.zeros(), g.zeros()];
-        for k in 0..=nz {
-            for j in 0..=ny {
-                for i in 0..=nx {
-                    let c = g.idx(i, j, k);
-                    if k < nz && j < ny {
-                        flux[0][c] = speed * h * h * (psi(i, k + 1) - psi(i, k));
-                    }
-                    if i < nx && j < ny {
-                        flux[2][c] = speed * h * h * (psi(i, k) - psi(i + 1, k));
-                    }
-                    if i < nx && (9..nz).contains(&k) {
-                        flux[1][c] = 0.7 * speed * h * h;
                     }
                 }
             }
