@@ -243,9 +243,7 @@ impl Mules {
             start[*c] += *rate * dt;
             *added += *rate * dt;
         }
-        let sweeps = implicit_upwind(grid, alpha, &start, flux, dt);
-        self.predictor_sweeps += sweeps;
-        report.predictor_sweeps = sweeps;
+        self.predictor_sweeps += implicit_upwind(grid, alpha, &start, flux, dt);
         grid.fill_zero_gradient_halos(alpha);
         // (2) the fluxes of α_P from α⁰ (exact conservation), and the limited correction
         match self.mark_rows(grid, alpha, sources) {
@@ -499,9 +497,6 @@ impl Mules {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MulesReport {
     pub sub_steps: usize,
-    /// Gauss–Seidel sweeps of the implicit predictor ([`Mules::step_implicit`]; 0 for the
-    /// explicit sub-steps).
-    pub predictor_sweeps: usize,
     /// Volume clipped by the last-resort bounding, m³ (positive: added).
     pub clipped_volume: f64,
     /// Phase volume out through open (outflow) boundary faces, m³.
