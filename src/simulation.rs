@@ -1162,6 +1162,105 @@ mod tests {
         assert!((variance / expected - 1.0).abs() < 1e-6, "variance {variance:e}, expected {expected:e}");
     }
 
+    /// Local sub-cycles of the energy advection (only the cells above Courant 1 are carried
+    /// in ⌈Co⌉ sub-steps) in LeVeque's 3D deformation at step Courant numbers up to 3, where
+    /// the speed runs from 0 to its largest: a uniform temperature stays uniform and the
+    /// enthalpy is conserved; a hot sphere ends where whole-domain sub-cycles leave it (its
+    /// excess temperature's centroid within 2 % of a cell, its spread within 1 %, the field
+    /// closer to them than they are to steps of Courant 0.5).
+    #[test]
+    fn local_sub_cycles_keep_energy_and_match_whole_domain_ones() {
+        let base = crate::validate::cases::deformation_case(16, "mules")
+            .replace("max_dt = 1e-2", "max_dt = 1e-1")
+            .replace("max_courant = 1.0", "max_courant = 3.0")
+            .replace("end = 3.0", "end = 1.0")
+            .replace("thermal = false", "thermal = true\nconvection = false\nradiation = false");
+        assert!(base.contains("max_dt = 1e-1"), "{base}");
+        // (the enthalpy drifts by the conduction solve's tolerance where T is not uniform)
+        let run = |text: &str, whole: bool, drift_bound: f64| {
+            let mut sim = Simulation::new(crate::case::load_str(text, "deformation").unwrap());
+            sim.thermal.whole_domain_sub_cycles = whole;
+            let g = sim.setup.grid.clone();
+            let (mut fast_share, mut courant): (f64, f64) = (0.0, 0.0);
+            while !sim.finished() {
+                let dt = sim.next_dt(1.0);
+                sim.advance(dt).unwrap();
+                courant = courant.max(sim.last_vof.courant);
+                let (_, fast) = crate::thermal::fast_cells(&g, &sim.state.flux, dt, false);
+                fast_share = fast_share.max(fast.len() as f64 / g.cells() as f64);
+            }
+            let drift = (sim.state.total_enthalpy(&g) - sim.state.budget.initial) / sim.state.budget.initial;
+            assert!(drift.abs() < drift_bound, "enthalpy drift {drift:e}");
+            (sim, fast_share, courant)
+        };
+        // a uniform 1500 K (below the solidus)
+        let uniform =
+            base.replace("phase = \"metal\"", "phase = \"metal\"\ntemperature = 1500.0") + "[boundaries]\nambient_temperature = 1500.0\n";
+        let (sim, fast_share, courant) = run(&uniform, false, 1e-12);
+        assert!(courant > 2.5, "the steps ran at Courant {courant}");
+        assert!(fast_share > 0.05 && fast_share < 0.6, "a part of the cells is fast: {fast_share}");
+        let worst = crate::validate::cases::largest_temperature_deviation(&sim, 1500.0);
+        assert!(worst < 1e-6, "largest |T − 1500 K| = {worst:e}");
+        // a sphere at 1800 K in gas at 1000 K: local and whole-domain sub-cycles against
+        // steps of Courant 0.5
+        let hot =
+            base.replace("phase = \"metal\"", "phase = \"metal\"\ntemperature = 1800.0") + "[boundaries]\nambient_temperature = 1000.0\n";
+        let (local, ..) = run(&hot, false, 1e-8);
+        let (whole, ..) = run(&hot, true, 1e-8);
+        let (fine, _, fine_courant) = run(&hot.replace("max_courant = 3.0", "max_courant = 0.5"), false, 1e-8);
+        assert!(fine_courant <= 0.5 + 1e-9, "{fine_courant}");
+        let g = &local.setup.grid;
+        let l1 = |a: &Simulation, b: &Simulation| {
+            let (mut diff, mut contrast) = (0.0, 0.0);
+            for k in 0..g.n[2] {
+                for j in 0..g.n[1] {
+                    for c in g.row(j, k) {
+                        diff += (a.state.temperature[c] - b.state.temperature[c]).abs();
+                        contrast += (b.state.temperature[c] - 1000.0).abs();
+                    }
+                }
+            }
+            diff / contrast
+        };
+        let (e_local, e_whole, between) = (l1(&local, &fine), l1(&whole, &fine), l1(&local, &whole));
+        // the excess temperature's centroid (m) and spread about it (m²)
+        let moments = |a: &Simulation| {
+            let (mut m0, mut m1, mut m2) = (0.0, [0.0; 3], 0.0);
+            for k in 0..g.n[2] {
+                for j in 0..g.n[1] {
+                    for (i, c) in g.row(j, k).enumerate() {
+                        let w = a.state.temperature[c] - 1000.0;
+                        let x = g.center(i, j, k);
+                        m0 += w;
+                        for d in 0..3 {
+                            m1[d] += w * x[d];
+                        }
+                        m2 += w * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+                    }
+                }
+            }
+            let c = [m1[0] / m0, m1[1] / m0, m1[2] / m0];
+            (c, m2 / m0 - (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]))
+        };
+        let report = |name: &str, sim: &Simulation| {
+            let (c, spread) = moments(sim);
+            println!("{name}: centroid {c:.5?} m, spread {spread:.5e} m², peak {:.2} K", g.max(&sim.state.temperature));
+            (c, spread)
+        };
+        let ((c_local, s_local), (c_whole, s_whole)) = (report("local", &local), report("whole-domain", &whole));
+        report("Courant 0.5", &fine);
+        println!(
+            "L1 |ΔT| / L1 |T − 1000 K|: local against whole-domain {between:.4e}; against Courant 0.5: local {e_local:.4e}, \
+             whole-domain {e_whole:.4e}; fast share {fast_share:.3}"
+        );
+        // the local scheme moves the field less than the step size does
+        assert!(between < e_whole, "local against whole-domain {between:e}, whole-domain against Courant 0.5 {e_whole:e}");
+        let h = g.cell;
+        let shift = ((0..3).map(|d| (c_local[d] - c_whole[d]).powi(2)).sum::<f64>()).sqrt();
+        assert!(shift < 0.02 * h, "centroids {c_local:?} and {c_whole:?} m");
+        assert!((s_local / s_whole - 1.0).abs() < 0.01, "spreads {s_local:e} and {s_whole:e} m²");
+    }
+
     #[test]
     fn a_grain_with_a_non_finite_velocity_stops_the_run() {
         let text = crate::case::demo::DEMO_CASE.to_string()

@@ -379,6 +379,227 @@ fn settle_flow_through<I: Iterator<Item = usize>>(
     }
 }
 
+/// One transport of the energy advection as [`ThermalSolver::advect`] reads it: the whole
+/// step (`scale` 1) or one of its sub-steps (`scale` 1/n of the step's face volumes).
+struct Transport<'a> {
+    grid: &'a Grid,
+    /// Volumetric flux through each face, m³/s along +axis.
+    flux: &'a [Vec<f64>; 3],
+    /// The step's metal and vapour volumes through each face, m³ along +axis.
+    face_volumes: &'a [[Vec<f64>; 3]; 2],
+    /// The share of the step's face volumes this transport carries, 1.
+    scale: f64,
+    /// The transport's time, s.
+    dt: f64,
+    /// Metal and vapour fractions at its start.
+    before: (&'a [f64], &'a [f64]),
+    /// Vapour fraction formed in it and its enthalpy per volume (J/m³), on the transfer cells.
+    formed: &'a [Vec<f64>; 2],
+    /// Temperatures at its start, K.
+    temperature: &'a [f64],
+    /// Metal, vapour and gas.
+    tables: [&'a ThermalTable; 3],
+    /// Temperature of the ambient gas that open faces let in, K.
+    inflow_temperature: f64,
+}
+
+impl Transport<'_> {
+    /// Volume of phase p (metal, vapour, gas) through face f along axis a, m³ along +axis.
+    #[inline(always)]
+    fn phase_volume(&self, p: usize, a: usize, f: usize) -> f64 {
+        let fv = self.face_volumes;
+        match p {
+            0 => fv[0][a][f] * self.scale,
+            1 => fv[1][a][f] * self.scale,
+            _ => self.flux[a][f] * self.dt - fv[0][a][f] * self.scale - fv[1][a][f] * self.scale,
+        }
+    }
+
+    /// Whether face position q along axis a is a non-periodic boundary face.
+    #[inline(always)]
+    fn boundary(&self, a: usize, q: usize) -> bool {
+        !self.grid.periodic[a] && (q == 0 || q == self.grid.n[a])
+    }
+
+    /// What enters cell c (at `ijk`) as phase p through each face, m³: (volume, the upstream
+    /// cell, or None from outside the domain through an open boundary face).
+    #[inline]
+    fn inflow_sources(&self, c: usize, ijk: [usize; 3], p: usize) -> impl Iterator<Item = (f64, Option<usize>)> {
+        let (n, s) = (self.grid.n, self.grid.stride());
+        let mut list = [(0.0, None); 6];
+        let mut count = 0;
+        for a in 0..3 {
+            let (lo, hi) = (self.phase_volume(p, a, c), self.phase_volume(p, a, c + s[a]));
+            if lo > 0.0 {
+                let up = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
+                list[count] = (lo, (!self.boundary(a, ijk[a])).then_some(up));
+                count += 1;
+            }
+            if hi < 0.0 {
+                let up = if ijk[a] + 1 == n[a] { c - (n[a] - 1) * s[a] } else { c + s[a] };
+                list[count] = (-hi, (!self.boundary(a, ijk[a] + 1)).then_some(up));
+                count += 1;
+            }
+        }
+        list.into_iter().take(count)
+    }
+
+    /// How cell c (at `ijk`) lets phase p out: not at all, at its own enthalpy, or (flowing
+    /// through) as a linear form in what its upstream cells let out.
+    #[inline]
+    fn leaving_value(&self, c: usize, ijk: [usize; 3], p: usize) -> Leaving {
+        let s = self.grid.stride();
+        let (before, formed, tables) = (self.before, self.formed, self.tables);
+        let held = match p {
+            0 => before.0[c],
+            1 => before.1[c] + formed[0][c],
+            _ => 1.0 - before.0[c] - before.1[c],
+        };
+        // volumes out and in (low face: positive enters from below; high face: positive
+        // leaves)
+        let (mut out, mut inflow) = (0.0, 0.0);
+        for a in 0..3 {
+            let (lo, hi) = (self.phase_volume(p, a, c), self.phase_volume(p, a, c + s[a]));
+            out += (-lo).max(0.0) + hi.max(0.0);
+            inflow += lo.max(0.0) + (-hi).max(0.0);
+        }
+        if out == 0.0 {
+            return Leaving::Nothing; // nothing of phase p leaves c: the value is never read
+        }
+        let t = self.temperature[c];
+        let own = if p == 1 && formed[0][c] > 0.0 {
+            // what the cell held at its temperature and what formed at the source's
+            let start = before.1[c].max(0.0);
+            (start * tables[1].energy(t) + formed[0][c] * formed[1][c]) / (start + formed[0][c])
+        } else {
+            tables[p].energy(t)
+        };
+        let content = held.max(0.0) * self.grid.cell_volume();
+        if out <= content || inflow == 0.0 {
+            return Leaving::Own(own);
+        }
+        // flow-through: what it held and what passes beyond the inflow leave at its own
+        // enthalpy, the rest with the mean enthalpy of what came in,
+        //   value = [(out − passing) own + passing/inflow Σ_k V_k e_k] / out
+        let passing = (out - content).min(inflow);
+        // (each factor at most one: the volumes may be tiny, their products underflow)
+        let share = passing / out;
+        let mut form = ThroughForm { constant: own * (out - passing) / out, upstream: [(0.0, 0); 6], count: 0 };
+        for (volume, source) in self.inflow_sources(c, ijk, p) {
+            match source {
+                Some(up) => {
+                    form.upstream[form.count] = (share * (volume / inflow), up);
+                    form.count += 1;
+                }
+                None => form.constant += share * (volume / inflow) * tables[p].energy(self.inflow_temperature),
+            }
+        }
+        Leaving::Through(form)
+    }
+
+    /// Energy through face c along axis a at position `ijk` (ijk[a] from 0 to n[a]; not the
+    /// high twin of a periodic face), J: each phase's volume times its donor's leaving
+    /// enthalpy (`leaving`, J/m³); through an open face from outside, ambient gas at
+    /// `inflow_temperature`.
+    #[inline]
+    fn face_energy(&self, a: usize, c: usize, ijk: [usize; 3], leaving: &[Vec<f64>; 3]) -> f64 {
+        let (n, s) = (self.grid.n, self.grid.stride());
+        let periodic = self.grid.periodic[a];
+        let (at_lo, at_hi) = (ijk[a] == 0, ijk[a] == n[a]);
+        let lo = if at_lo && periodic { c + (n[a] - 1) * s[a] } else { c.wrapping_sub(s[a]) };
+        let mut f = 0.0;
+        for p in 0..3 {
+            let v = self.phase_volume(p, a, c);
+            if v == 0.0 {
+                continue;
+            }
+            let from_outside = !periodic && ((at_lo && v > 0.0) || (at_hi && v < 0.0));
+            let e = if from_outside {
+                self.tables[p].energy(self.inflow_temperature)
+            } else if v > 0.0 {
+                leaving[p][lo]
+            } else {
+                leaving[p][c]
+            };
+            f += v * e;
+        }
+        f
+    }
+}
+
+/// One cell's update in the energy advection: its enthalpy (`e`, J/m³) less the net energy
+/// out of it per volume (J/m³), plus the bounding's share of the fraction changes at its
+/// temperature, and the temperature (`t`, K) from the new enthalpy.
+#[inline]
+fn update_cell(phases: &Phases, c: usize, net_per_volume: f64, extra_metal: f64, extra_vapor: f64, e: &mut f64, t: &mut f64) {
+    let t_c = *t;
+    let e_gas = phases.gas_table.energy(t_c);
+    let bounding = extra_metal * (phases.metal_table.energy(t_c) - e_gas) + extra_vapor * (phases.vapor_table.energy(t_c) - e_gas);
+    *e = *e - net_per_volume + bounding;
+    *t = phases.temperature(c, *e, t_c);
+}
+
+/// The mass transfer in the energy advection: the cell update read the transfer's fraction
+/// changes as bounding (metal replaced by gas, gas by vapour, all at the cell's
+/// temperature); the gas came or went through the faces instead, and the metal leaves and
+/// the vapour arrives with their own enthalpies. `transfer` = (cell, metal fraction
+/// removed, vapour fraction added, vapour enthalpy per volume J/m³), `start` the cells'
+/// temperatures before the update (K). Returns the enthalpy the evaporated metal had
+/// beyond that of the vapour formed, J.
+fn apply_transfer(
+    phases: &Phases,
+    transfer: &[(usize, f64, f64, f64)],
+    start: &[f64],
+    vol: f64,
+    temperature: &mut [f64],
+    enthalpy: &mut [f64],
+) -> f64 {
+    let mut evaporation = 0.0;
+    for (&(c, removed, added, e_vapor), &t_c) in transfer.iter().zip(start) {
+        let e_gas = phases.gas_table.energy(t_c);
+        let e_metal = phases.metal_table.energy(t_c);
+        let read_as_bounding = -removed * (e_metal - e_gas) + added * (phases.vapor_table.energy(t_c) - e_gas);
+        let actual = -removed * e_metal + added * e_vapor;
+        enthalpy[c] += actual - read_as_bounding;
+        temperature[c] = phases.temperature(c, enthalpy[c], temperature[c]);
+        evaporation += (removed * e_metal - added * e_vapor) * vol;
+    }
+    evaporation
+}
+
+/// The largest step Courant number Σ_out φΔt/V of the cells (as
+/// [`crate::vof::isoadvector::courant`] finds it) and, where it is above 1, the cells whose
+/// own number is above 1 (or every cell, with `all`), in index order.
+pub(crate) fn fast_cells(grid: &Grid, flux: &[Vec<f64>; 3], dt: f64, all: bool) -> (f64, Vec<usize>) {
+    let s = grid.stride();
+    let vol = grid.cell_volume();
+    let planes: Vec<(f64, Vec<usize>)> = (0..grid.n[2])
+        .into_par_iter()
+        .map(|k| {
+            let (mut m, mut list): (f64, Vec<usize>) = (0.0, Vec::new());
+            for j in 0..grid.n[1] {
+                for c in grid.row(j, k) {
+                    let mut out = 0.0;
+                    for a in 0..3 {
+                        out += (-flux[a][c]).max(0.0) + flux[a][c + s[a]].max(0.0);
+                    }
+                    let courant = out * dt / vol;
+                    m = m.max(courant);
+                    if courant > 1.0 || all {
+                        list.push(c);
+                    }
+                }
+            }
+            (m, list)
+        })
+        .collect();
+    let courant = planes.iter().fold(0.0f64, |m, p| m.max(p.0));
+    if courant <= 1.0 {
+        return (courant, Vec::new());
+    }
+    (courant, planes.into_iter().flat_map(|p| p.1).collect())
+}
+
 fn harmonic_one(ka: f64, kb: f64, h: f64) -> f32 {
     let s = ka + kb;
     if s > 0.0 {
@@ -413,13 +634,19 @@ struct SurfaceCell {
 /// Buffers of [`ThermalSolver::advect`]'s sub-cycles (empty until the first one).
 #[derive(Default)]
 struct SubCycleScratch {
+    /// Metal and vapour fractions at a sub-step's start and end and the gas at its end,
+    /// read on the fast cells only.
     metal_start: Vec<f64>,
     vapor_start: Vec<f64>,
     metal_end: Vec<f64>,
     vapor_end: Vec<f64>,
     gas_end: Vec<f64>,
-    /// Metal and vapour face volumes of one sub-step along each axis, m³.
-    faces: [[Vec<f64>; 3]; 2],
+    /// Whether each cell is carried in the sub-steps.
+    is_fast: Vec<bool>,
+    /// The faces of the fast cells: (axis, face index, position of the face).
+    faces: Vec<(usize, usize, [usize; 3])>,
+    /// Energy through each of those faces in one sub-step, J (read there only).
+    face_energy: [Vec<f64>; 3],
 }
 
 /// Scratch space and solver of the energy equation (allocated once).
@@ -444,10 +671,11 @@ pub struct ThermalSolver {
     /// Vapour fraction formed in each cell by the step's evaporation and its enthalpy per
     /// volume, J/m³ (allocated on first use, nonzero only on the transfer cells).
     vapor_formed: Option<[Vec<f64>; 2]>,
-    /// The sub-cycled advection's buffers, reused every step: the fractions at the sub-step's
-    /// start and end (metal, vapour; gas at the end) and the metal and vapour face volumes
-    /// of one sub-step, m³.
+    /// The sub-cycled advection's buffers, reused every step.
     sub_cycle: SubCycleScratch,
+    /// Sub-cycle every cell above Courant 1, not only the fast ones (the scheme before
+    /// local sub-cycles; tests compare the two).
+    pub(crate) whole_domain_sub_cycles: bool,
     fixed: Vec<FixedFace>,
     mg: Multigrid,
     pcg: Pcg,
@@ -498,6 +726,7 @@ impl ThermalSolver {
             energy_flux: None,
             vapor_formed: None,
             sub_cycle: SubCycleScratch::default(),
+            whole_domain_sub_cycles: false,
             leaving_energy: None,
             fixed,
             mg: Multigrid::new(&solver_grid, MultigridParams::default()),
@@ -572,88 +801,237 @@ impl ThermalSolver {
     /// evaporated metal had beyond that of the vapour formed, J (local).
     ///
     /// Above a step Courant number of 1 (the vapour of a keyhole with
-    /// `time.max_gas_courant` > 1) the transport is sub-cycled: n = ⌈Co⌉ sub-steps, each with
-    /// 1/n of every face volume and of the transfer, between fractions interpolated linearly
-    /// from the step's start to its end — which is exactly what 1/n of the face volumes does
-    /// to them, so each sub-step is the Courant ≤ 1 transport above.
+    /// `time.max_gas_courant` > 1) the cells above Courant 1 are sub-cycled: n = ⌈Co⌉
+    /// sub-steps, each with 1/n of their face volumes and of the transfer, between fractions
+    /// interpolated linearly from the step's start to its end — which is exactly what 1/n of
+    /// the face volumes does to them, so each sub-step is the Courant ≤ 1 transport above.
+    /// The other cells are carried once, over the whole step
+    /// ([`ThermalSolver::advect_sub_cycled`]).
     pub fn advect(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &mut [f64], enthalpy: &mut [f64]) -> (f64, f64) {
         let g = self.grid.clone();
-        let courant = crate::vof::isoadvector::courant(&g, step.flux, step.dt);
+        let (courant, fast) = fast_cells(&g, step.flux, step.dt, self.whole_domain_sub_cycles);
         let subs = courant.ceil().max(1.0) as usize;
         if subs == 1 {
             return self.advect_once(phases, step, temperature, enthalpy);
         }
-        let (face_volumes, before) = (step.face_volumes, step.before);
-        let lerp = |a: &[f64], b: &[f64], w: f64, out: &mut Vec<f64>| {
-            out.clear();
-            out.extend(a.iter().zip(b).map(|(x, y)| x + w * (y - x)));
-        };
-        let mut scratch = std::mem::take(&mut self.sub_cycle);
-        for (phase, faces) in scratch.faces.iter_mut().enumerate() {
-            for (a, face) in faces.iter_mut().enumerate() {
-                face.clear();
-                face.extend(face_volumes[phase][a].iter().map(|v| v / subs as f64));
-            }
-        }
-        let part: Vec<(usize, f64, f64, f64)> =
-            step.transfer.iter().map(|&(c, r, a, e)| (c, r / subs as f64, a / subs as f64, e)).collect();
-        let SubCycleScratch { metal_start: m0, vapor_start: v0, metal_end: m1, vapor_end: v1, gas_end: gas, faces } = &mut scratch;
-        let (mut out, mut evaporation) = (0.0, 0.0);
-        lerp(before.0, phases.metal, 0.0, m1);
-        lerp(before.1, phases.vapor, 0.0, v1);
-        for m in 0..subs {
-            // the sub-step starts where the last one ended (the same weights, the same bits)
-            std::mem::swap(m0, m1);
-            std::mem::swap(v0, v1);
-            let w1 = (m + 1) as f64 / subs as f64;
-            lerp(before.0, phases.metal, w1, m1);
-            lerp(before.1, phases.vapor, w1, v1);
-            gas.clear();
-            gas.extend(m1.iter().zip(v1.iter()).map(|(a, b)| 1.0 - a - b));
-            let sub = Phases { metal: m1.as_slice(), gas: gas.as_slice(), vapor: v1.as_slice(), ..*phases };
-            let sub_step = PhaseTransport {
-                face_volumes: &*faces,
-                before: (m0.as_slice(), v0.as_slice()),
-                transfer: &part,
-                dt: step.dt / subs as f64,
-                ..*step
-            };
-            let (o, e) = self.advect_once(&sub, &sub_step, temperature, enthalpy);
-            out += o;
-            evaporation += e;
-        }
-        self.sub_cycle = scratch;
-        (out, evaporation)
+        self.advect_sub_cycled(phases, step, subs, &fast, temperature, enthalpy)
     }
 
     /// One transport of [`ThermalSolver::advect`] at a step Courant number of at most 1.
     fn advect_once(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &mut [f64], enthalpy: &mut [f64]) -> (f64, f64) {
-        let PhaseTransport { flux, face_volumes, before, transfer, dt, inflow_temperature } = *step;
+        let g = self.grid.clone();
+        self.leaving_and_face_energies(phases, step, temperature);
+        let energy_flux = self.energy_flux.as_ref().expect("set by leaving_and_face_energies");
+        // energy out through the non-periodic boundary faces (only open ones carry flux)
+        let out_of_domain = crate::vof::boundary_outflow(&g, energy_flux);
+        let evaporation = self.update_cells(phases, step, None, temperature, enthalpy);
+        (out_of_domain, evaporation)
+    }
+
+    /// [`ThermalSolver::advect`] above Courant 1, with local sub-cycles. `fast` lists the
+    /// cells whose outflow in the step exceeds their volume (Σ_out φΔt/V > 1; all cells
+    /// with `whole_domain_sub_cycles`), `subs` = ⌈Co⌉ of the fastest.
+    ///
+    /// 1. Every cell's leaving enthalpies and every face's energy over the whole step, as
+    ///    one transport computes them ([`ThermalSolver::leaving_and_face_energies`]).
+    /// 2. The fast cells alone in `subs` sub-steps, each carrying 1/subs of every face
+    ///    volume and of the transfer between fractions interpolated linearly from the
+    ///    step's start to its end (each sub-step is then a transport of Courant ≤ 1). Their
+    ///    slow neighbours stay as they were at the step start and let their phases in with
+    ///    the leaving enthalpies of (1). The energy through each face of a fast cell is the
+    ///    sum over the sub-steps.
+    /// 3. The slow cells once, over the whole step, with the faces' energies of (1) and,
+    ///    on the faces they share with fast cells, of (2).
+    ///
+    /// Each face's energy is one number for both its cells, so the transport conserves
+    /// energy exactly; a slow cell lets out at most what it held (its Courant number is at
+    /// most 1). This is two-level local time stepping: where the vapour of a keyhole runs
+    /// at Courant 4–8 in a few percent of the cells, the rest are carried once instead of
+    /// ⌈Co⌉ times.
+    fn advect_sub_cycled(
+        &mut self,
+        phases: &Phases,
+        step: &PhaseTransport,
+        subs: usize,
+        fast: &[usize],
+        temperature: &mut [f64],
+        enthalpy: &mut [f64],
+    ) -> (f64, f64) {
+        let g = self.grid.clone();
+        let (n, s) = (g.n, g.stride());
+        let vol = g.cell_volume();
+        // (1) the whole step
+        self.leaving_and_face_energies(phases, step, temperature);
+        let mut scratch = std::mem::take(&mut self.sub_cycle);
+        let SubCycleScratch { metal_start: m0, vapor_start: v0, metal_end: m1, vapor_end: v1, gas_end: gas, is_fast, faces, face_energy } =
+            &mut scratch;
+        for buffer in [&mut *m0, &mut *v0, &mut *m1, &mut *v1, &mut *gas] {
+            buffer.resize(g.len(), 0.0);
+        }
+        is_fast.clear();
+        is_fast.resize(g.len(), false);
+        for &c in fast {
+            is_fast[c] = true;
+        }
+        // the faces of the fast cells, each once: (axis, face index, position of the face)
+        // with a periodic high face under its low twin's index
+        faces.clear();
+        for &c in fast {
+            let ijk = g.position(c);
+            for a in 0..3 {
+                faces.push((a, c, ijk));
+                let mut hi = ijk;
+                hi[a] += 1;
+                if hi[a] == n[a] && g.periodic[a] {
+                    hi[a] = 0;
+                    faces.push((a, c + s[a] - n[a] * s[a], hi));
+                } else {
+                    faces.push((a, c + s[a], hi));
+                }
+            }
+        }
+        faces.sort_unstable_by_key(|&(a, f, _)| (a, f));
+        faces.dedup_by_key(|&mut (a, f, _)| (a, f));
+        let canonical = |a: usize, c: usize, ijk: [usize; 3]| {
+            // the index of cell c's high face along a
+            if ijk[a] + 1 == n[a] && g.periodic[a] {
+                c + s[a] - n[a] * s[a]
+            } else {
+                c + s[a]
+            }
+        };
+        for fe in face_energy.iter_mut() {
+            fe.resize(g.len(), 0.0);
+        }
+        let energy_flux = self.energy_flux.as_mut().expect("set by leaving_and_face_energies");
+        for &(a, f, _) in faces.iter() {
+            energy_flux[a][f] = 0.0; // summed over the sub-steps below
+        }
+        let leaving = self.leaving_energy.as_mut().expect("set by leaving_and_face_energies");
+        let formed = self.vapor_formed.as_mut().expect("set by leaving_and_face_energies");
+        let fast_transfer: Vec<(usize, f64, f64, f64)> =
+            step.transfer.iter().filter(|t| is_fast[t.0]).map(|&(c, r, a, e)| (c, r / subs as f64, a / subs as f64, e)).collect();
+        for &(c, _, added, _) in &fast_transfer {
+            formed[0][c] = added;
+        }
+        let tables = [phases.metal_table, phases.vapor_table, phases.gas_table];
+        let scale = 1.0 / subs as f64;
+        let mut evaporation = 0.0;
+        for m in 0..subs {
+            let (w0, w1) = (m as f64 / subs as f64, (m + 1) as f64 / subs as f64);
+            for &c in fast {
+                let lerp = |a: f64, b: f64, w: f64| a + w * (b - a);
+                m0[c] = lerp(step.before.0[c], phases.metal[c], w0);
+                v0[c] = lerp(step.before.1[c], phases.vapor[c], w0);
+                m1[c] = lerp(step.before.0[c], phases.metal[c], w1);
+                v1[c] = lerp(step.before.1[c], phases.vapor[c], w1);
+                gas[c] = 1.0 - m1[c] - v1[c];
+            }
+            let sub = Phases { metal: m1.as_slice(), gas: gas.as_slice(), vapor: v1.as_slice(), ..*phases };
+            let transport = Transport {
+                grid: &g,
+                flux: step.flux,
+                face_volumes: step.face_volumes,
+                scale,
+                dt: step.dt * scale,
+                before: (m0.as_slice(), v0.as_slice()),
+                formed,
+                temperature,
+                tables,
+                inflow_temperature: step.inflow_temperature,
+            };
+            // the fast cells' leaving enthalpies; a slow upstream cell lets out what it did in (1)
+            let mut through = Vec::new();
+            let mut forms = Vec::new();
+            for &c in fast {
+                let ijk = g.position(c);
+                for p in 0..3 {
+                    leaving[p][c] = match transport.leaving_value(c, ijk, p) {
+                        Leaving::Nothing => 0.0,
+                        Leaving::Own(own) => own,
+                        Leaving::Through(form) => {
+                            through.push((c, ijk, p));
+                            forms.push(form);
+                            form.value(|up| tables[p].energy(temperature[up]))
+                        }
+                    };
+                }
+            }
+            settle_flow_through(
+                &through,
+                |i| forms[i].upstream[..forms[i].count].iter().map(|u| u.1),
+                |i, leaving_now: &[Vec<f64>; 3]| forms[i].value(|up| leaving_now[through[i].2][up]),
+                leaving,
+            );
+            // the energies through the fast cells' faces in the sub-step, and their sums
+            for &(a, f, ijk) in faces.iter() {
+                let e = transport.face_energy(a, f, ijk, leaving);
+                face_energy[a][f] = e;
+                energy_flux[a][f] += e;
+            }
+            // the fast cells' update, as in `update_cells`
+            let start: Vec<f64> = fast_transfer.iter().map(|&(c, ..)| temperature[c]).collect();
+            for &c in fast {
+                let ijk = g.position(c);
+                let mut net = 0.0;
+                let (mut moved_metal, mut moved_vapor) = (0.0, 0.0);
+                for a in 0..3 {
+                    let hi = canonical(a, c, ijk);
+                    net += face_energy[a][hi] - face_energy[a][c];
+                    moved_metal += step.face_volumes[0][a][c + s[a]] * scale - step.face_volumes[0][a][c] * scale;
+                    moved_vapor += step.face_volumes[1][a][c + s[a]] * scale - step.face_volumes[1][a][c] * scale;
+                }
+                let extra_metal = m1[c] - (m0[c] - moved_metal / vol);
+                let extra_vapor = v1[c] - (v0[c] - moved_vapor / vol);
+                update_cell(&sub, c, net / vol, extra_metal, extra_vapor, &mut enthalpy[c], &mut temperature[c]);
+            }
+            evaporation += apply_transfer(&sub, &fast_transfer, &start, vol, temperature, enthalpy);
+        }
+        for p in 0..2 {
+            for &(c, ..) in &fast_transfer {
+                formed[p][c] = 0.0;
+            }
+        }
+        for a in 0..3 {
+            if g.periodic[a] {
+                g.copy_periodic_faces(&mut energy_flux[a], a);
+            }
+        }
+        let out_of_domain = crate::vof::boundary_outflow(&g, energy_flux);
+        // (3) the slow cells, once
+        evaporation += self.update_cells(phases, step, Some(is_fast.as_slice()), temperature, enthalpy);
+        self.sub_cycle = scratch;
+        (out_of_domain, evaporation)
+    }
+
+    /// Steps (1) and (2) of [`ThermalSolver::advect`] over the whole step: the enthalpy each
+    /// phase leaves each cell with (`leaving_energy`, J/m³) and the energy through each face
+    /// (`energy_flux`, J). Also sets `vapor_formed` on the transfer cells.
+    fn leaving_and_face_energies(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &[f64]) {
         let g = self.grid.clone();
         let n = g.n;
-        let s = g.stride();
         let energy_flux = self.energy_flux.get_or_insert_with(|| [g.zeros(), g.zeros(), g.zeros()]);
         let leaving = self.leaving_energy.get_or_insert_with(|| [g.zeros(), g.zeros(), g.zeros()]);
         // the vapour formed in the step can leave within it: it counts as content, with
         // its own enthalpy (a source cell lets out more than it held at the start)
         let formed = self.vapor_formed.get_or_insert_with(|| [g.zeros(), g.zeros()]);
-        for &(c, _, added, e_vapor) in transfer {
+        for &(c, _, added, e_vapor) in step.transfer {
             formed[0][c] = added;
             formed[1][c] = e_vapor;
         }
-        let formed = &*formed;
-        let t_ro: &[f64] = temperature;
         let tables = [phases.metal_table, phases.vapor_table, phases.gas_table];
-        // Volume of phase p (metal, vapour, gas) through face (a, f) in the step, m³ along +axis.
-        let phase_volume = |p: usize, a: usize, f: usize| -> f64 {
-            match p {
-                0 => face_volumes[0][a][f],
-                1 => face_volumes[1][a][f],
-                _ => flux[a][f] * dt - face_volumes[0][a][f] - face_volumes[1][a][f],
-            }
+        let transport = Transport {
+            grid: &g,
+            flux: step.flux,
+            face_volumes: step.face_volumes,
+            scale: 1.0,
+            dt: step.dt,
+            before: step.before,
+            formed,
+            temperature,
+            tables,
+            inflow_temperature: step.inflow_temperature,
         };
-        // Whether face index q along axis a is a non-periodic boundary face.
-        let boundary = |a: usize, q: usize| !g.periodic[a] && (q == 0 || q == n[a]);
         // (1) The enthalpy per volume with which each phase leaves each cell: e_p(T_c) for
         // what the cell held at the step start; where more of the phase leaves than it held
         // (it flowed through within the step, as a thin film, a small drop or the VOF
@@ -661,78 +1039,9 @@ impl ThermalSolver {
         // which is what its upstream cells let out (found in the order of the flow:
         // `settle_flow_through`). Every face then carries its donor's value (conservative),
         // and a cell never gives more than it held plus received.
-
-        // What enters cell c as phase p through each face, m³: (volume, the upstream cell, or
-        // None from outside the domain through an open boundary face).
-        let inflow_sources = |c: usize, ijk: [usize; 3], p: usize| {
-            let mut list = [(0.0, None); 6];
-            let mut count = 0;
-            for a in 0..3 {
-                let (lo, hi) = (phase_volume(p, a, c), phase_volume(p, a, c + s[a]));
-                if lo > 0.0 {
-                    let up = if ijk[a] == 0 { c + (n[a] - 1) * s[a] } else { c - s[a] };
-                    list[count] = (lo, (!boundary(a, ijk[a])).then_some(up));
-                    count += 1;
-                }
-                if hi < 0.0 {
-                    let up = if ijk[a] + 1 == n[a] { c - (n[a] - 1) * s[a] } else { c + s[a] };
-                    list[count] = (-hi, (!boundary(a, ijk[a] + 1)).then_some(up));
-                    count += 1;
-                }
-            }
-            list.into_iter().take(count)
-        };
-        let vol = g.cell_volume();
-        // How cell c lets phase p out: not at all, at its own enthalpy, or (flowing through)
-        // as a linear form in what its upstream cells let out.
-        let leaving_value = |c: usize, ijk: [usize; 3], p: usize| -> Leaving {
-            let held = match p {
-                0 => before.0[c],
-                1 => before.1[c] + formed[0][c],
-                _ => 1.0 - before.0[c] - before.1[c],
-            };
-            // volumes out and in (low face: positive enters from below; high face: positive
-            // leaves)
-            let (mut out, mut inflow) = (0.0, 0.0);
-            for a in 0..3 {
-                let (lo, hi) = (phase_volume(p, a, c), phase_volume(p, a, c + s[a]));
-                out += (-lo).max(0.0) + hi.max(0.0);
-                inflow += lo.max(0.0) + (-hi).max(0.0);
-            }
-            if out == 0.0 {
-                return Leaving::Nothing; // nothing of phase p leaves c: the value is never read
-            }
-            let own = if p == 1 && formed[0][c] > 0.0 {
-                // what the cell held at its temperature and what formed at the source's
-                let start = before.1[c].max(0.0);
-                (start * tables[1].energy(t_ro[c]) + formed[0][c] * formed[1][c]) / (start + formed[0][c])
-            } else {
-                tables[p].energy(t_ro[c])
-            };
-            let content = held.max(0.0) * vol;
-            if out <= content || inflow == 0.0 {
-                return Leaving::Own(own);
-            }
-            // flow-through: what it held and what passes beyond the inflow leave at its own
-            // enthalpy, the rest with the mean enthalpy of what came in,
-            //   value = [(out − passing) own + passing/inflow Σ_k V_k e_k] / out
-            let passing = (out - content).min(inflow);
-            // (each factor at most one: the volumes may be tiny, their products underflow)
-            let share = passing / out;
-            let mut form = ThroughForm { constant: own * (out - passing) / out, upstream: [(0.0, 0); 6], count: 0 };
-            for (volume, source) in inflow_sources(c, ijk, p) {
-                match source {
-                    Some(up) => {
-                        form.upstream[form.count] = (share * (volume / inflow), up);
-                        form.count += 1;
-                    }
-                    None => form.constant += share * (volume / inflow) * tables[p].energy(inflow_temperature),
-                }
-            }
-            Leaving::Through(form)
-        };
         {
             let ptrs = [SharedMut(leaving[0].as_mut_ptr()), SharedMut(leaving[1].as_mut_ptr()), SharedMut(leaving[2].as_mut_ptr())];
+            let transport = &transport;
             // first estimate: upstream cells let their phase out at their own temperature
             let through: Vec<Vec<(usize, [usize; 3], usize, ThroughForm)>> = (0..n[2])
                 .into_par_iter()
@@ -743,12 +1052,12 @@ impl ThermalSolver {
                         for c in row.clone() {
                             let ijk = [c - row.start, j, k];
                             for p in 0..3 {
-                                let value = match leaving_value(c, ijk, p) {
+                                let value = match transport.leaving_value(c, ijk, p) {
                                     Leaving::Nothing => 0.0,
                                     Leaving::Own(own) => own,
                                     Leaving::Through(form) => {
                                         list.push((c, ijk, p, form));
-                                        form.value(|up| tables[p].energy(t_ro[up]))
+                                        form.value(|up| tables[p].energy(temperature[up]))
                                     }
                                 };
                                 // SAFETY: plane k of each array is written by this task only.
@@ -782,6 +1091,7 @@ impl ThermalSolver {
             let (b1, b2) = [(1, 2), (0, 2), (0, 1)][a];
             let out = SharedMut(energy_flux[a].as_mut_ptr());
             let periodic = g.periodic[a];
+            let transport = &transport;
             (0..=n[2]).into_par_iter().for_each(|k| {
                 for j in 0..=n[1] {
                     for i in 0..=n[0] {
@@ -790,27 +1100,8 @@ impl ThermalSolver {
                             continue;
                         }
                         let c = g.idx(i, j, k);
-                        let (at_lo, at_hi) = (ijk[a] == 0, ijk[a] == n[a]);
-                        let mut f = 0.0;
-                        if !(at_hi && periodic) {
-                            // (the periodic high face is the low one, copied below)
-                            let lo = if at_lo && periodic { c + (n[a] - 1) * s[a] } else { c.wrapping_sub(s[a]) };
-                            for p in 0..3 {
-                                let v = phase_volume(p, a, c);
-                                if v == 0.0 {
-                                    continue;
-                                }
-                                let from_outside = !periodic && ((at_lo && v > 0.0) || (at_hi && v < 0.0));
-                                let e = if from_outside {
-                                    tables[p].energy(inflow_temperature)
-                                } else if v > 0.0 {
-                                    leaving[p][lo]
-                                } else {
-                                    leaving[p][c]
-                                };
-                                f += v * e;
-                            }
-                        }
+                        // (the periodic high face is the low one, copied below)
+                        let f = if ijk[a] == n[a] && periodic { 0.0 } else { transport.face_energy(a, c, ijk, leaving) };
                         // SAFETY: face (a, c) of plane k is written by this task only.
                         unsafe { *out.at(c) = f };
                     }
@@ -820,16 +1111,39 @@ impl ThermalSolver {
                 g.copy_periodic_faces(&mut energy_flux[a], a);
             }
         }
-        // energy out through the non-periodic boundary faces (only open ones carry flux)
-        let out_of_domain = crate::vof::boundary_outflow(&g, energy_flux);
+    }
+
+    /// Step (3) of [`ThermalSolver::advect`]: each cell's enthalpy less the net energy of
+    /// its faces (`energy_flux`) and with the bounding's share of the fraction changes, and
+    /// its temperature; then the mass transfer's enthalpies. Cells marked in `skip` are
+    /// left out (they were carried in sub-steps). Returns the enthalpy the evaporated
+    /// metal had beyond that of the vapour formed, J (local), and clears `vapor_formed`.
+    fn update_cells(
+        &mut self,
+        phases: &Phases,
+        step: &PhaseTransport,
+        skip: Option<&[bool]>,
+        temperature: &mut [f64],
+        enthalpy: &mut [f64],
+    ) -> f64 {
+        let g = self.grid.clone();
+        let (n, s) = (g.n, g.stride());
         let vol = g.cell_volume();
+        let (face_volumes, before) = (step.face_volumes, step.before);
+        let transfer: Vec<(usize, f64, f64, f64)> = match skip {
+            Some(skip) => step.transfer.iter().filter(|t| !skip[t.0]).copied().collect(),
+            None => step.transfer.to_vec(),
+        };
         // the temperatures the transfer cells start from (the loop below overwrites them)
         let transfer_start: Vec<f64> = transfer.iter().map(|&(c, ..)| temperature[c]).collect();
         let (e_ptr, t_ptr) = (SharedMut(enthalpy.as_mut_ptr()), SharedMut(temperature.as_mut_ptr()));
-        let ef = &*energy_flux;
+        let ef = self.energy_flux.as_ref().expect("set by leaving_and_face_energies");
         (0..n[2]).into_par_iter().for_each(|k| {
             for j in 0..n[1] {
                 for c in g.row(j, k) {
+                    if skip.is_some_and(|skip| skip[c]) {
+                        continue;
+                    }
                     let net = ef[0][c + s[0]] - ef[0][c] + ef[1][c + s[1]] - ef[1][c] + ef[2][c + s[2]] - ef[2][c];
                     // the bounding's share of the fraction changes
                     let moved = |dv: &[Vec<f64>; 3]| dv[0][c + s[0]] - dv[0][c] + dv[1][c + s[1]] - dv[1][c] + dv[2][c + s[2]] - dv[2][c];
@@ -837,41 +1151,20 @@ impl ThermalSolver {
                     let extra_vapor = phases.vapor[c] - (before.1[c] - moved(&face_volumes[1]) / vol);
                     if net != 0.0 || extra_metal != 0.0 || extra_vapor != 0.0 {
                         // SAFETY: plane k is written by this task only.
-                        unsafe {
-                            let t_c = *t_ptr.at(c);
-                            let e_gas = phases.gas_table.energy(t_c);
-                            let bounding = extra_metal * (phases.metal_table.energy(t_c) - e_gas)
-                                + extra_vapor * (phases.vapor_table.energy(t_c) - e_gas);
-                            let e = *e_ptr.at(c) - net / vol + bounding;
-                            *e_ptr.at(c) = e;
-                            *t_ptr.at(c) = phases.temperature(c, e, t_c);
-                        }
+                        unsafe { update_cell(phases, c, net / vol, extra_metal, extra_vapor, &mut *e_ptr.at(c), &mut *t_ptr.at(c)) };
                     }
                 }
             }
         });
-        // The mass transfer: the loop above read the transfer's fraction changes as
-        // bounding (metal replaced by gas, gas by vapour, all at the cell's temperature);
-        // the gas came or went through the faces instead, and the metal leaves and the
-        // vapour arrives with their own enthalpies.
-        let mut evaporation = 0.0;
-        for (&(c, removed, added, e_vapor), &t_c) in transfer.iter().zip(&transfer_start) {
-            let e_gas = phases.gas_table.energy(t_c);
-            let e_metal = phases.metal_table.energy(t_c);
-            let read_as_bounding = -removed * (e_metal - e_gas) + added * (phases.vapor_table.energy(t_c) - e_gas);
-            let actual = -removed * e_metal + added * e_vapor;
-            enthalpy[c] += actual - read_as_bounding;
-            temperature[c] = phases.temperature(c, enthalpy[c], temperature[c]);
-            evaporation += (removed * e_metal - added * e_vapor) * vol;
-        }
+        let evaporation = apply_transfer(phases, &transfer, &transfer_start, vol, temperature, enthalpy);
         if let Some(f) = self.vapor_formed.as_mut() {
-            for &(c, ..) in transfer {
+            for &(c, ..) in step.transfer {
                 f[0][c] = 0.0;
                 f[1][c] = 0.0;
             }
         }
         g.fill_zero_gradient_halos(temperature);
-        (out_of_domain, evaporation)
+        evaporation
     }
 
     /// Sets the enthalpy field consistent with a temperature field.
