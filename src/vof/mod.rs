@@ -59,6 +59,9 @@ pub struct MulesRows {
     /// Gauss–Seidel sweeps of the semi-implicit steps' predictors (`vof.vapor_mules =
     /// "implicit"`; 0 otherwise).
     pub predictor_sweeps: u64,
+    /// Cell sub-steps of the local sub-cycles' fast cells (cells × sub-steps; the slow
+    /// cells' one step a step is in `worked`).
+    pub fast_cell_steps: u64,
 }
 
 /// The mass transfer of evaporation over a step (Eq. 18's sources ṁ_i/ρ_i), on the cells
@@ -125,6 +128,7 @@ impl Vof {
             worked: self.mules.rows_worked as u64,
             skipped: self.mules.rows_skipped as u64,
             predictor_sweeps: self.mules.predictor_sweeps as u64,
+            fast_cell_steps: self.mules.fast_cell_steps as u64,
         }
     }
 

@@ -64,6 +64,24 @@ pub struct Mules {
     start: Vec<f64>,
     /// Gauss–Seidel sweeps of the implicit predictor since [`Mules::new`].
     pub predictor_sweeps: usize,
+    /// Sub-cycle only the fast cells above sub-step Courant 0.5 ([`Mules::step`]); false:
+    /// every row with the phase takes every sub-step (the scheme before 2026-12-22).
+    pub local_sub_cycles: bool,
+    /// Cell sub-steps taken by the fast cells of the local sub-cycles (cells × sub-steps).
+    pub fast_cell_steps: usize,
+    /// The fast cells' face volumes over a step, m³ (read on their faces only).
+    fast_volumes: [Vec<f64>; 3],
+    local: LocalScratch,
+}
+
+/// Buffers of [`Mules::step`]'s local sub-cycles.
+#[derive(Default)]
+struct LocalScratch {
+    /// The fast cells, in index order, and whether each cell is one.
+    fast: Vec<usize>,
+    is_fast: Vec<bool>,
+    /// Their faces: (axis, face index, face position).
+    faces: Vec<(usize, usize, [usize; 3])>,
 }
 
 /// Largest change of a cell in the last Gauss–Seidel sweep of the implicit predictor at
@@ -122,6 +140,10 @@ impl Mules {
             },
             start: grid.zeros(),
             predictor_sweeps: 0,
+            local_sub_cycles: true,
+            fast_cell_steps: 0,
+            fast_volumes: [grid.zeros(), grid.zeros(), grid.zeros()],
+            local: LocalScratch::default(),
         }
     }
 
@@ -130,6 +152,11 @@ impl Mules {
     /// `whole_domain`). Returns the first and last plane with a row worked on (None: no
     /// phase and no source, so nothing moves).
     fn mark_rows(&mut self, grid: &Grid, alpha: &[f64], sources: &[(usize, f64, f64)]) -> Option<(usize, usize)> {
+        self.mark_rows_with(grid, alpha, sources, &[])
+    }
+
+    /// [`Mules::mark_rows`], with the rows of the cells `also` held too.
+    fn mark_rows_with(&mut self, grid: &Grid, alpha: &[f64], sources: &[(usize, f64, f64)], also: &[usize]) -> Option<(usize, usize)> {
         let [_, ny, nz] = grid.n;
         let rows = &mut self.rows;
         if self.whole_domain || grid.periodic[2] {
@@ -141,7 +168,7 @@ impl Mules {
                 *held = alpha[grid.row(j, k)].iter().any(|&a| a != 0.0);
             }
         });
-        for &(c, _, _) in sources {
+        for c in sources.iter().map(|s| s.0).chain(also.iter().copied()) {
             let [_, j, k] = grid.position(c);
             rows.held[j + ny * k] = true;
         }
@@ -184,6 +211,12 @@ impl Mules {
                 f.iter_mut().for_each(|v| *v = 0.0);
             }
         }
+        // local sub-cycles (not across a periodic seam, whose twin faces have their own indices)
+        if subs > 1 && self.local_sub_cycles && !(0..3).any(|a| grid.periodic[a] && grid.n[a] > 1) {
+            self.step_local(grid, alpha, flux, dt, subs, upper, face_volumes, sources, &mut report);
+            grid.fill_zero_gradient_halos(alpha);
+            return report;
+        }
         for sub in 0..subs {
             grid.fill_zero_gradient_halos(alpha);
             let Some(planes) = self.mark_rows(grid, alpha, sources) else {
@@ -194,7 +227,7 @@ impl Mules {
             let worked = self.rows.cells.iter().filter(|&&w| w).count();
             self.rows_worked += worked;
             self.rows_skipped += grid.n[1] * grid.n[2] - worked;
-            let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper, face_volumes.as_deref_mut(), planes, None);
+            let (clipped, outflow) = self.sub_step(grid, alpha, flux, tau, upper, face_volumes.as_deref_mut(), planes, None, None);
             report.clipped_volume += clipped;
             report.outflow_volume += outflow;
             // volume sources (cell, rate (1/s), added so far): a share each sub-step, so that
@@ -214,6 +247,123 @@ impl Mules {
         }
         grid.fill_zero_gradient_halos(alpha);
         report
+    }
+
+    /// [`Mules::step`] above sub-step Courant `SUB_COURANT`, with local sub-cycles (two-level
+    /// local time stepping): the fast cells, whose outflow in the step exceeds
+    /// `SUB_COURANT` of their volume (Σ_out φΔt/V > 0.5), and the source cells take the
+    /// `subs` sub-steps (each of Courant ≤ 0.5) with the other cells held as they were; then
+    /// the slow cells take one step of `dt`, in which their faces with fast cells carry the
+    /// volumes those sub-steps moved. Each face's volume is one number for both its cells,
+    /// so the phase is conserved; a slow cell's Courant number is at most 0.5, as a
+    /// sub-step's. The faces between a fast and a slow cell carry the upwind flux only (no
+    /// antidiffusive part), so neither side's limiter has to bound the other.
+    #[allow(clippy::too_many_arguments)]
+    fn step_local(
+        &mut self,
+        grid: &Grid,
+        alpha: &mut [f64],
+        flux: &[Vec<f64>; 3],
+        dt: f64,
+        subs: usize,
+        upper: Option<&[f64]>,
+        mut face_volumes: Option<&mut [Vec<f64>; 3]>,
+        sources: &mut [(usize, f64, f64)],
+        report: &mut MulesReport,
+    ) {
+        let tau = dt / subs as f64;
+        let (n, s) = (grid.n, grid.stride());
+        let vol = grid.cell_volume();
+        // the fast cells, in index order
+        let planes: Vec<Vec<usize>> = (0..n[2])
+            .into_par_iter()
+            .map(|k| {
+                let mut list = Vec::new();
+                for j in 0..n[1] {
+                    for c in grid.row(j, k) {
+                        let mut out = 0.0;
+                        for a in 0..3 {
+                            out += (-flux[a][c]).max(0.0) + flux[a][c + s[a]].max(0.0);
+                        }
+                        if out * dt / vol > SUB_COURANT {
+                            list.push(c);
+                        }
+                    }
+                }
+                list
+            })
+            .collect();
+        let mut scratch = std::mem::take(&mut self.local);
+        let LocalScratch { fast, is_fast, faces } = &mut scratch;
+        fast.clear();
+        fast.extend(planes.into_iter().flatten());
+        is_fast.clear();
+        is_fast.resize(grid.len(), false);
+        for &c in fast.iter() {
+            is_fast[c] = true;
+        }
+        for &(c, _, _) in sources.iter() {
+            if !is_fast[c] {
+                is_fast[c] = true;
+                fast.push(c);
+            }
+        }
+        fast.sort_unstable();
+        // their faces, each once: (axis, face index, face position)
+        faces.clear();
+        for &c in fast.iter() {
+            let ijk = grid.position(c);
+            for a in 0..3 {
+                faces.push((a, c, ijk));
+                let mut hi = ijk;
+                hi[a] += 1;
+                faces.push((a, c + s[a], hi));
+            }
+        }
+        faces.sort_unstable_by_key(|&(a, f, _)| (a, f));
+        faces.dedup_by_key(|&mut (a, f, _)| (a, f));
+        for &(a, f, _) in faces.iter() {
+            self.fast_volumes[a][f] = 0.0;
+        }
+        // (1) the fast cells' sub-steps
+        for _ in 0..subs {
+            grid.fill_zero_gradient_halos(alpha);
+            report.outflow_volume += self.fast_sub_step(grid, alpha, flux, tau, upper, fast, is_fast, faces);
+            for (c, rate, added) in sources.iter_mut() {
+                let share = *rate * tau;
+                alpha[*c] += share;
+                *added += share;
+            }
+        }
+        self.fast_cell_steps += fast.len() * subs;
+        // (2) the slow cells' step
+        grid.fill_zero_gradient_halos(alpha);
+        match self.mark_rows_with(grid, alpha, &[], fast) {
+            None => self.rows_skipped += n[1] * n[2],
+            Some(planes) => {
+                let worked = self.rows.cells.iter().filter(|&&w| w).count();
+                self.rows_worked += worked;
+                self.rows_skipped += n[1] * n[2] - worked;
+                // (the fast volumes are read there, so they are lent out of self for it)
+                let volumes = std::mem::take(&mut self.fast_volumes);
+                let fixed = Some((is_fast.as_slice(), &volumes));
+                let (clipped, outflow) = self.sub_step(grid, alpha, flux, dt, upper, face_volumes.as_deref_mut(), planes, None, fixed);
+                self.fast_volumes = volumes;
+                report.clipped_volume += clipped;
+                report.outflow_volume += outflow;
+            }
+        }
+        if let Some(fv) = face_volumes {
+            for &(a, f, _) in faces.iter() {
+                fv[a][f] += self.fast_volumes[a][f];
+            }
+        }
+        // a source share that does not fit under the cell's cap goes on to the neighbours
+        // with room
+        if sources.iter().any(|&(c, _, _)| alpha[c] > upper.map_or(1.0, |u| u[c])) {
+            report.clipped_volume += restore_bounds(grid, alpha, upper);
+        }
+        self.local = scratch;
     }
 
     /// Advances `alpha` by `dt` (s) in one semi-implicit step (module doc: the implicit
@@ -252,7 +402,7 @@ impl Mules {
                 let worked = self.rows.cells.iter().filter(|&&w| w).count();
                 self.rows_worked += worked;
                 self.rows_skipped += grid.n[1] * grid.n[2] - worked;
-                let (clipped, outflow) = self.sub_step(grid, alpha, flux, dt, upper, face_volumes, planes, Some(&start));
+                let (clipped, outflow) = self.sub_step(grid, alpha, flux, dt, upper, face_volumes, planes, Some(&start), None);
                 report.clipped_volume = clipped;
                 report.outflow_volume = outflow;
             }
@@ -268,7 +418,9 @@ impl Mules {
     /// Every flux is taken from `alpha`; with `start` (the implicit step's α⁰ + Δt S) the
     /// low-order update starts from it, so that `alpha` (the implicit predictor α_P) is
     /// re-taken from its own upwind fluxes before the correction; without, from `alpha`
-    /// (an explicit sub-step).
+    /// (an explicit sub-step). With `fixed` = (fast cells, their faces' volumes) the cells
+    /// marked fast were advanced already ([`Mules::step`]'s local sub-cycles): they are left
+    /// as they are, and their faces carry the given volumes (m³) and no correction.
     #[allow(clippy::too_many_arguments)]
     fn sub_step(
         &mut self,
@@ -280,6 +432,7 @@ impl Mules {
         face_volumes: Option<&mut [Vec<f64>; 3]>,
         planes: (usize, usize),
         start: Option<&[f64]>,
+        fixed: Option<(&[bool], &[Vec<f64>; 3])>,
     ) -> (f64, f64) {
         // the cells' planes, and the planes of their faces (a plane's low faces; the last
         // cell plane's high z-faces are in plane last + 1)
@@ -289,8 +442,8 @@ impl Mules {
         let n = grid.n;
         let s = grid.stride();
         let vol = grid.cell_volume();
-        let h = grid.cell;
         let alpha_ro: &[f64] = alpha;
+        let fast = |c: usize| fixed.is_some_and(|(f, _)| f[c]);
         // Face fluxes: low order into `low` as the upwind update, antidiffusive part in `anti`.
         let anti = [SharedMut(self.anti[0].as_mut_ptr()), SharedMut(self.anti[1].as_mut_ptr()), SharedMut(self.anti[2].as_mut_ptr())];
         face_planes.clone().into_par_iter().for_each(|k| {
@@ -306,34 +459,8 @@ impl Mules {
                         if ijk[b1] >= n[b1] || ijk[b2] >= n[b2] {
                             continue;
                         }
-                        let boundary = (ijk[a] == 0 || ijk[a] == n[a]) && !grid.periodic[a];
-                        let phi = flux[a][c];
-                        let mut value = 0.0;
-                        // (between two cells both empty or both full the flux is upwind:
-                        // no antidiffusive part, no compression)
-                        let (l, r) = (c.wrapping_sub(s[a]), c);
-                        let uniform = !boundary && n[a] > 1 && {
-                            let (al, ar) = (alpha_ro[l], alpha_ro[r]);
-                            al == ar && (al == 0.0 || al == 1.0)
-                        };
-                        if !boundary && !uniform && phi != 0.0 && n[a] > 1 {
-                            let (al, ar) = (alpha_ro[l], alpha_ro[r]);
-                            let up = if phi > 0.0 { al } else { ar };
-                            // van Leer interpolation from the upwind side
-                            let (uu, u, d) = if phi > 0.0 { (alpha_ro[l - s[a]], al, ar) } else { (alpha_ro[r + s[a]], ar, al) };
-                            let ratio = if (d - u).abs() > 1e-300 { (u - uu) / (d - u) } else { 0.0 };
-                            let limiter = (ratio + ratio.abs()) / (1.0 + ratio.abs());
-                            let af = u + 0.5 * limiter * (d - u);
-                            // interface normal at the face: the α difference across it against the
-                            // transverse differences
-                            let gn = (ar - al) / h;
-                            let gt =
-                                |b: usize| 0.25 * (alpha_ro[r + s[b]] - alpha_ro[r - s[b]] + alpha_ro[l + s[b]] - alpha_ro[l - s[b]]) / h;
-                            let g2 = gn * gn + gt(b1).powi(2) + gt(b2).powi(2);
-                            let nf = if g2 > 1e-300 { gn / g2.sqrt() } else { 0.0 };
-                            let compression = COMPRESSION * phi.abs() * nf * af.clamp(0.0, 1.0) * (1.0 - af.clamp(0.0, 1.0));
-                            value = phi * af + compression - phi * up;
-                        }
+                        let value =
+                            if fast(c) || fast(c.wrapping_sub(s[a])) { 0.0 } else { antidiffusive_flux(grid, alpha_ro, flux, a, c, ijk) };
                         // SAFETY: face (a, c) is written by this task only.
                         unsafe { *anti[a].at(c) = value };
                     }
@@ -355,46 +482,18 @@ impl Mules {
                     }
                     let row = grid.row(j, k);
                     for c in row.clone() {
-                        let ijk = [c - row.start, j, k];
-                        let mut net_low = 0.0;
-                        let (mut p_plus, mut p_minus) = (0.0, 0.0);
-                        let (mut lo_b, mut hi_b) = (alpha_ro[c], alpha_ro[c]);
-                        for a in 0..3 {
-                            for (face, sign, nb) in [(c, 1.0, c.wrapping_sub(s[a])), (c + s[a], -1.0, c + s[a])] {
-                                // sign: +1 for the low face (positive flux enters), −1 for the high face
-                                let phi = flux[a][face];
-                                let boundary = !grid.periodic[a] && if sign > 0.0 { ijk[a] == 0 } else { ijk[a] + 1 == n[a] };
-                                let entering = (phi > 0.0) == (sign > 0.0);
-                                // through an open boundary face only ambient gas enters
-                                let nb_alpha = if boundary && entering { 0.0 } else { alpha_ro[nb] };
-                                let up = if entering { nb_alpha } else { alpha_ro[c] };
-                                net_low += sign * phi * up;
-                                if boundary {
-                                    out -= sign * phi * up * tau;
-                                }
-                                let anti_in = sign * this_anti[a][face];
-                                if anti_in > 0.0 {
-                                    p_plus += anti_in;
-                                } else {
-                                    p_minus -= anti_in;
-                                }
-                                if phi != 0.0 {
-                                    lo_b = lo_b.min(nb_alpha);
-                                    hi_b = hi_b.max(nb_alpha);
-                                }
-                            }
+                        if fast(c) {
+                            continue;
                         }
-                        let a_low = start.map_or(alpha_ro[c], |s0| s0[c]) + tau / vol * net_low;
-                        let cap = upper.map_or(1.0, |u| u[c]);
-                        let hi_b = hi_b.min(cap);
-                        let lo_b = lo_b.max(0.0);
-                        let q_plus = ((hi_b - a_low) * vol / tau).max(0.0);
-                        let q_minus = ((a_low - lo_b) * vol / tau).max(0.0);
+                        let ijk = [c - row.start, j, k];
+                        let (a_low, r_plus, r_minus, o) =
+                            upwind_and_bounds(grid, alpha_ro, flux, this_anti, c, ijk, tau, upper, start, fixed);
+                        out += o;
                         // SAFETY: plane k is written by this task only.
                         unsafe {
                             *low.at(c) = a_low;
-                            *rp.at(c) = if p_plus > 0.0 { (q_plus / p_plus).min(1.0) } else { 1.0 };
-                            *rm.at(c) = if p_minus > 0.0 { (q_minus / p_minus).min(1.0) } else { 1.0 };
+                            *rp.at(c) = r_plus;
+                            *rm.at(c) = r_minus;
                         }
                     }
                 }
@@ -417,16 +516,7 @@ impl Mules {
                     for i in 0..=n[0] {
                         let c = grid.idx(i, j, k);
                         // SAFETY: face (a, c) is written by this task only.
-                        unsafe {
-                            let f = *anti.at(c);
-                            if f == 0.0 {
-                                continue;
-                            }
-                            let (l, r) = (c - s[a], c);
-                            // f > 0 moves α from l to r
-                            let lambda = if f > 0.0 { rp[r].min(rm[l]) } else { rp[l].min(rm[r]) };
-                            *anti.at(c) = lambda * f;
-                        }
+                        unsafe { *anti.at(c) = limited(*anti.at(c), c, s[a], rp, rm) };
                     }
                 }
             });
@@ -449,24 +539,11 @@ impl Mules {
                                 continue;
                             }
                             let c = grid.idx(i, j, k);
-                            let phi = flux[a][c];
-                            if phi == 0.0 {
-                                continue;
+                            if fast(c) || fast(c.wrapping_sub(s[a])) {
+                                continue; // (the fast cells' sub-steps summed them)
                             }
-                            let open = !grid.periodic[a] && (ijk[a] == 0 || ijk[a] == n[a]);
-                            let up = if phi > 0.0 {
-                                if open && ijk[a] == 0 {
-                                    0.0
-                                } else {
-                                    alpha_ro[c - s[a]]
-                                }
-                            } else if open && ijk[a] == n[a] {
-                                0.0
-                            } else {
-                                alpha_ro[c]
-                            };
                             // SAFETY: face (a, c) of plane k is written by this task only.
-                            unsafe { *out.at(c) += tau * (phi * up + anti[c]) };
+                            unsafe { *out.at(c) += face_volume(grid, alpha_ro, flux, anti, a, c, ijk, tau) };
                         }
                     }
                 });
@@ -480,6 +557,9 @@ impl Mules {
                     continue;
                 }
                 for c in grid.row(j, k) {
+                    if fast(c) {
+                        continue;
+                    }
                     let net = anti[0][c] - anti[0][c + s[0]] + anti[1][c] - anti[1][c + s[1]] + anti[2][c] - anti[2][c + s[2]];
                     // SAFETY: plane k of alpha is written by this task only; alpha is not read.
                     unsafe { *a_ptr.at(c) = low[c] + tau / vol * net };
@@ -491,6 +571,200 @@ impl Mules {
         // and undershoots on to the neighbours, and clip only what is left.
         (restore_bounds_in(grid, alpha, upper, cell_planes, Some(&rows.cells)), outflow)
     }
+
+    /// One sub-step of the fast cells alone (`fast`, their faces `fast_faces` as (axis, face
+    /// index, face position)): the explicit sub-step of [`Mules::sub_step`] with the other
+    /// cells held as they are; the faces between a fast and a slow cell carry the upwind
+    /// flux only. The faces' volumes in it are added to `self.fast_volumes` (m³). No
+    /// bounding here: its transfers could take from a slow cell what that cell has already
+    /// let out to the fast ones; the slow cells' step bounds both. Returns the volume out
+    /// through open faces, m³.
+    #[allow(clippy::too_many_arguments)]
+    fn fast_sub_step(
+        &mut self,
+        grid: &Grid,
+        alpha: &mut [f64],
+        flux: &[Vec<f64>; 3],
+        tau: f64,
+        upper: Option<&[f64]>,
+        fast: &[usize],
+        is_fast: &[bool],
+        fast_faces: &[(usize, usize, [usize; 3])],
+    ) -> f64 {
+        let s = grid.stride();
+        let vol = grid.cell_volume();
+        let alpha_ro: &[f64] = alpha;
+        for &(a, c, ijk) in fast_faces {
+            let both = is_fast[c] && is_fast[c.wrapping_sub(s[a])];
+            self.anti[a][c] = if both { antidiffusive_flux(grid, alpha_ro, flux, a, c, ijk) } else { 0.0 };
+        }
+        let mut outflow = 0.0;
+        for &c in fast {
+            let ijk = grid.position(c);
+            let (a_low, r_plus, r_minus, o) = upwind_and_bounds(grid, alpha_ro, flux, &self.anti, c, ijk, tau, upper, None, None);
+            outflow += o;
+            self.low[c] = a_low;
+            self.r_plus[c] = r_plus;
+            self.r_minus[c] = r_minus;
+        }
+        if grid.periodic.iter().any(|&p| p) {
+            grid.fill_periodic_halos(&mut self.r_plus);
+            grid.fill_periodic_halos(&mut self.r_minus);
+        }
+        for &(a, c, _) in fast_faces {
+            self.anti[a][c] = limited(self.anti[a][c], c, s[a], &self.r_plus, &self.r_minus);
+        }
+        for &(a, c, ijk) in fast_faces {
+            self.fast_volumes[a][c] += face_volume(grid, alpha_ro, flux, &self.anti[a], a, c, ijk, tau);
+        }
+        for &c in fast {
+            let anti = &self.anti;
+            let net = anti[0][c] - anti[0][c + s[0]] + anti[1][c] - anti[1][c + s[1]] + anti[2][c] - anti[2][c + s[2]];
+            alpha[c] = self.low[c] + tau / vol * net;
+        }
+        outflow
+    }
+}
+
+/// MULES's antidiffusive flux through face c along axis a at position `ijk` (ijk[a] from 0
+/// to n[a]), m³/s: van Leer's interpolation from the upwind side with the interface
+/// compression, less the upwind flux. Zero on non-periodic boundary faces, between two
+/// empty or two full cells, and where no flux crosses.
+#[inline]
+fn antidiffusive_flux(grid: &Grid, alpha: &[f64], flux: &[Vec<f64>; 3], a: usize, c: usize, ijk: [usize; 3]) -> f64 {
+    let (n, s, h) = (grid.n, grid.stride(), grid.cell);
+    let (b1, b2) = [(1, 2), (0, 2), (0, 1)][a];
+    let boundary = (ijk[a] == 0 || ijk[a] == n[a]) && !grid.periodic[a];
+    let phi = flux[a][c];
+    // (between two cells both empty or both full the flux is upwind: no antidiffusive part,
+    // no compression)
+    let (l, r) = (c.wrapping_sub(s[a]), c);
+    let uniform = !boundary && n[a] > 1 && {
+        let (al, ar) = (alpha[l], alpha[r]);
+        al == ar && (al == 0.0 || al == 1.0)
+    };
+    if boundary || uniform || phi == 0.0 || n[a] <= 1 {
+        return 0.0;
+    }
+    let (al, ar) = (alpha[l], alpha[r]);
+    let up = if phi > 0.0 { al } else { ar };
+    // van Leer interpolation from the upwind side
+    let (uu, u, d) = if phi > 0.0 { (alpha[l - s[a]], al, ar) } else { (alpha[r + s[a]], ar, al) };
+    let ratio = if (d - u).abs() > 1e-300 { (u - uu) / (d - u) } else { 0.0 };
+    let limiter = (ratio + ratio.abs()) / (1.0 + ratio.abs());
+    let af = u + 0.5 * limiter * (d - u);
+    // interface normal at the face: the α difference across it against the transverse
+    // differences
+    let gn = (ar - al) / h;
+    let gt = |b: usize| 0.25 * (alpha[r + s[b]] - alpha[r - s[b]] + alpha[l + s[b]] - alpha[l - s[b]]) / h;
+    let g2 = gn * gn + gt(b1).powi(2) + gt(b2).powi(2);
+    let nf = if g2 > 1e-300 { gn / g2.sqrt() } else { 0.0 };
+    let compression = COMPRESSION * phi.abs() * nf * af.clamp(0.0, 1.0) * (1.0 - af.clamp(0.0, 1.0));
+    phi * af + compression - phi * up
+}
+
+/// The upwind update of cell c (at `ijk`) over `tau` (s) and Zalesak's factors for its
+/// antidiffusive fluxes `anti`: (α_low, R⁺, R⁻, phase volume out through open faces m³).
+/// With `start` the update starts from start[c]; with `fixed` = (fast cells, volumes) a
+/// face to a fast cell carries the given volume (m³).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn upwind_and_bounds(
+    grid: &Grid,
+    alpha: &[f64],
+    flux: &[Vec<f64>; 3],
+    anti: &[Vec<f64>; 3],
+    c: usize,
+    ijk: [usize; 3],
+    tau: f64,
+    upper: Option<&[f64]>,
+    start: Option<&[f64]>,
+    fixed: Option<(&[bool], &[Vec<f64>; 3])>,
+) -> (f64, f64, f64, f64) {
+    let (n, s) = (grid.n, grid.stride());
+    let vol = grid.cell_volume();
+    let mut out = 0.0;
+    let mut net_low = 0.0;
+    let (mut p_plus, mut p_minus) = (0.0, 0.0);
+    let (mut lo_b, mut hi_b) = (alpha[c], alpha[c]);
+    for a in 0..3 {
+        for (face, sign, nb) in [(c, 1.0, c.wrapping_sub(s[a])), (c + s[a], -1.0, c + s[a])] {
+            // sign: +1 for the low face (positive flux enters), −1 for the high face
+            let phi = flux[a][face];
+            let boundary = !grid.periodic[a] && if sign > 0.0 { ijk[a] == 0 } else { ijk[a] + 1 == n[a] };
+            let entering = (phi > 0.0) == (sign > 0.0);
+            // through an open boundary face only ambient gas enters
+            let nb_alpha = if boundary && entering { 0.0 } else { alpha[nb] };
+            match fixed {
+                Some((fast, volumes)) if !boundary && fast[nb] => net_low += sign * volumes[a][face] / tau,
+                _ => {
+                    let up = if entering { nb_alpha } else { alpha[c] };
+                    net_low += sign * phi * up;
+                    if boundary {
+                        out -= sign * phi * up * tau;
+                    }
+                }
+            }
+            let anti_in = sign * anti[a][face];
+            if anti_in > 0.0 {
+                p_plus += anti_in;
+            } else {
+                p_minus -= anti_in;
+            }
+            if phi != 0.0 {
+                lo_b = lo_b.min(nb_alpha);
+                hi_b = hi_b.max(nb_alpha);
+            }
+        }
+    }
+    let a_low = start.map_or(alpha[c], |s0| s0[c]) + tau / vol * net_low;
+    let cap = upper.map_or(1.0, |u| u[c]);
+    let hi_b = hi_b.min(cap);
+    let lo_b = lo_b.max(0.0);
+    let q_plus = ((hi_b - a_low) * vol / tau).max(0.0);
+    let q_minus = ((a_low - lo_b) * vol / tau).max(0.0);
+    let r_plus = if p_plus > 0.0 { (q_plus / p_plus).min(1.0) } else { 1.0 };
+    let r_minus = if p_minus > 0.0 { (q_minus / p_minus).min(1.0) } else { 1.0 };
+    (a_low, r_plus, r_minus, out)
+}
+
+/// Zalesak's limit of the antidiffusive flux `f` (m³/s) through face c along the axis of
+/// `stride`, with the cells' factors R⁺ (`rp`) and R⁻ (`rm`); f > 0 moves α from the low
+/// cell to the high one.
+#[inline]
+fn limited(f: f64, c: usize, stride: usize, rp: &[f64], rm: &[f64]) -> f64 {
+    if f == 0.0 {
+        return 0.0;
+    }
+    let (l, r) = (c - stride, c);
+    let lambda = if f > 0.0 { rp[r].min(rm[l]) } else { rp[l].min(rm[r]) };
+    lambda * f
+}
+
+/// The phase volume through face c along axis a at `ijk` in a sub-step of `tau` (s), m³ along
+/// +axis: the upwind part (ambient gas only entering through open faces) plus the limited
+/// antidiffusive part `anti` (of this axis).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn face_volume(grid: &Grid, alpha: &[f64], flux: &[Vec<f64>; 3], anti: &[f64], a: usize, c: usize, ijk: [usize; 3], tau: f64) -> f64 {
+    let (n, s) = (grid.n, grid.stride());
+    let phi = flux[a][c];
+    if phi == 0.0 {
+        return 0.0;
+    }
+    let open = !grid.periodic[a] && (ijk[a] == 0 || ijk[a] == grid.n[a]);
+    let up = if phi > 0.0 {
+        if open && ijk[a] == 0 {
+            0.0
+        } else {
+            alpha[c - s[a]]
+        }
+    } else if open && ijk[a] == n[a] {
+        0.0
+    } else {
+        alpha[c]
+    };
+    tau * (phi * up + anti[c])
 }
 
 /// What one MULES step did.
@@ -823,7 +1097,10 @@ mod tests {
     /// gas are skipped.
     #[test]
     fn rows_without_the_phase_are_left_out_exactly() {
-        for (periodic_y, implicit) in [(true, false), (false, false), (true, true), (false, true)] {
+        // (local sub-cycles: only across no periodic seam, so with periodic_y = false)
+        for (periodic_y, implicit, local) in
+            [(true, false, false), (false, false, false), (true, true, false), (false, true, false), (false, false, true)]
+        {
             let (g, upper, flux) = plate_under_a_vortex(periodic_y);
             let (ny, nz) = (g.n[1], g.n[2]);
             let (h, speed) = (g.cell, VORTEX_SPEED);
@@ -842,6 +1119,7 @@ mod tests {
             let run = |whole: bool| {
                 let mut m = Mules::new(&g);
                 m.whole_domain = whole;
+                m.local_sub_cycles = local;
                 let mut a = alpha.clone();
                 let mut faces = [g.zeros(), g.zeros(), g.zeros()];
                 let mut all_faces = Vec::new();
@@ -878,8 +1156,9 @@ mod tests {
             let (whole, whole_faces, whole_clipped, _, _) = run(true);
             let (part, part_faces, part_clipped, skipped, worked) = run(false);
             // (the implicit predictor spreads a trace of the phase downstream within a step,
-            // so fewer rows are left empty)
-            let share = if implicit { 4 } else { 2 };
+            // so fewer rows are left empty; with local sub-cycles the rows are counted in the
+            // slow cells' one step a step)
+            let share = if implicit || local { 4 } else { 2 };
             assert!(skipped > worked / share, "skipped {skipped} row-sub-steps of {}", skipped + worked);
             for k in 0..nz {
                 for j in 0..ny {
@@ -1069,5 +1348,102 @@ mod tests {
         assert!(m.predictor_sweeps < 15 * 60, "{} sweeps", m.predictor_sweeps);
         // the vapour reached the capped surface and drifted along y
         assert!((9..12).any(|k| (0..ny).any(|j| g.row(j, k).any(|c| alpha[c] > 1e-3))));
+    }
+
+    /// Local sub-cycles: in the plate under the vortex at Courant 4 (eight sub-steps of 0.5
+    /// for the fastest cells) only the cells above Courant 0.5 and the source take the
+    /// sub-steps. The volume is kept to 1e-12 (less the clip) and every cell stays within
+    /// [0, cap]; without the plate's cap (so without bounding transfers) each cell's change
+    /// is its faces' net to 1e-9 of a cell; the blob's centroid (1 % of its travel) and
+    /// spread (1 %) end near those of whole-domain sub-cycles (which are steps of Courant
+    /// 0.5), its cells within 1e-3 of the volume (L1).
+    #[test]
+    fn local_sub_cycles_keep_volume_bounds_and_faces() {
+        // (without the drift along y, whose walls make it divergent: the vortex alone is
+        // divergence-free, so no cell overfills and the bounding moves nothing)
+        let (g, upper, mut flux) = plate_under_a_vortex(false);
+        flux[1].iter_mut().for_each(|v| *v = 0.0);
+        let (ny, nz) = (g.n[1], g.n[2]);
+        let mut alpha0 = g.zeros();
+        for k in 12..16 {
+            for j in 0..4 {
+                for (i, c) in g.row(j, k).enumerate() {
+                    if (4..9).contains(&i) {
+                        alpha0[c] = 0.6;
+                    }
+                }
+            }
+        }
+        let co_one = crate::vof::isoadvector::courant(&g, &flux, 1.0);
+        let dt = 4.0 / co_one;
+        let vol = g.cell_volume();
+        let s = g.stride();
+        let interior = |c: usize| g.position(c).iter().zip(g.n).all(|(&p, n)| p < n);
+        let run = |local: bool, cap: Option<&[f64]>| {
+            let mut m = Mules::new(&g);
+            m.local_sub_cycles = local;
+            let mut alpha = alpha0.clone();
+            let (mut added, mut clipped) = (0.0, 0.0);
+            let mut faces = [g.zeros(), g.zeros(), g.zeros()];
+            let mut worst_face_balance: f64 = 0.0;
+            let volume0 = g.sum(&alpha) * vol;
+            for _ in 0..15 {
+                let before = alpha.clone();
+                let mut sources = vec![(g.idx(7, 4, 9), 0.0125 * co_one, 0.0)];
+                let r = m.step(&g, &mut alpha, &flux, dt, cap, Some(&mut faces), &mut sources);
+                assert_eq!(r.sub_steps, 8);
+                added += sources[0].2 * vol;
+                clipped += r.clipped_volume;
+                for k in 10..nz {
+                    for j in 0..ny {
+                        for c in g.row(j, k) {
+                            let net: f64 = (0..3).map(|a| faces[a][c] - faces[a][c + s[a]]).sum();
+                            worst_face_balance = worst_face_balance.max(((alpha[c] - before[c]) * vol - net).abs() / vol);
+                        }
+                    }
+                }
+                for c in (0..alpha.len()).filter(|&c| interior(c)) {
+                    let top = cap.map_or(1.0, |u| u[c]);
+                    assert!(alpha[c] >= -1e-12 && alpha[c] <= top + 1e-12, "{} against cap {top}", alpha[c]);
+                }
+            }
+            let error = (g.sum(&alpha) * vol - volume0 - added - clipped) / (volume0 + added);
+            assert!(error.abs() < 1e-12, "volume error {error:e}");
+            (alpha, m.fast_cell_steps, worst_face_balance)
+        };
+        let (local, fast_cell_steps, _) = run(true, Some(&upper));
+        let (whole, none, _) = run(false, Some(&upper));
+        assert_eq!(none, 0);
+        let (_, _, balance) = run(true, None);
+        assert!(balance < 1e-9, "a cell's change is off its faces' net by {balance:e}");
+        // the fast cells' share of the cell sub-steps that whole-domain sub-cycles take
+        let share = fast_cell_steps as f64 / (15 * 8 * g.cells()) as f64;
+        assert!(share > 0.05 && share < 0.8, "{share}");
+        // the phase's centroid (cells) and spread about it (cells²)
+        let moments = |a: &[f64]| {
+            let (mut m0, mut m1, mut m2) = (0.0, [0.0; 3], 0.0);
+            for c in (0..a.len()).filter(|&c| interior(c)) {
+                let p = g.position(c).map(|q| q as f64);
+                m0 += a[c];
+                for d in 0..3 {
+                    m1[d] += a[c] * p[d];
+                }
+                m2 += a[c] * (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]);
+            }
+            let x = m1.map(|v| v / m0);
+            (x, m2 / m0 - (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]))
+        };
+        let ((x_local, s_local), (x_whole, s_whole), (x0, s0)) = (moments(&local), moments(&whole), moments(&alpha0));
+        let l1 = (0..local.len()).filter(|&c| interior(c)).map(|c| (local[c] - whole[c]).abs()).sum::<f64>() / g.sum(&whole);
+        let travel = (0..3).map(|d| (x_whole[d] - x0[d]).powi(2)).sum::<f64>().sqrt();
+        let shift = (0..3).map(|d| (x_local[d] - x_whole[d]).powi(2)).sum::<f64>().sqrt();
+        println!(
+            "centroid (cells): start {x0:.3?}, whole-domain {x_whole:.3?}, local {x_local:.3?}; spread (cells²): start {s0:.3}, \
+             whole-domain {s_whole:.3}, local {s_local:.3}; L1 difference {l1:.4e} of the volume; fast cells take {share:.3} of the cell sub-steps; \
+             face balance without the cap {balance:.1e}"
+        );
+        assert!(shift < 0.01 * travel, "centroids {x_local:?} and {x_whole:?} (travel {travel})");
+        assert!((s_local / s_whole - 1.0).abs() < 0.01, "spreads {s_local} and {s_whole}");
+        assert!(l1 < 1e-3, "L1 difference {l1:e}");
     }
 }
