@@ -299,6 +299,10 @@ impl ThroughForm {
     }
 }
 
+/// The shortest chunk of the energy advection's fast-cell lists that one thread takes (the
+/// lists may be short).
+const FAST_MIN_LEN: usize = 256;
+
 /// Most sweeps over the cells on a loop of flow-through cells; they stop once no value changes
 /// by more than 1e-12 (relative).
 const LOOP_SWEEPS: usize = 200;
@@ -940,17 +944,25 @@ impl ThermalSolver {
                 tables,
                 inflow_temperature: step.inflow_temperature,
             };
-            // the fast cells' leaving enthalpies; a slow upstream cell lets out what it did in (1)
+            // the fast cells' leaving enthalpies; a slow upstream cell lets out what it did in
+            // (1) (each cell's in parallel, then written in the cells' order)
+            let values: Vec<[Leaving; 3]> = fast
+                .par_iter()
+                .with_min_len(FAST_MIN_LEN)
+                .map(|&c| {
+                    let ijk = g.position(c);
+                    [0, 1, 2].map(|p| transport.leaving_value(c, ijk, p))
+                })
+                .collect();
             let mut through = Vec::new();
             let mut forms = Vec::new();
-            for &c in fast {
-                let ijk = g.position(c);
-                for p in 0..3 {
-                    leaving[p][c] = match transport.leaving_value(c, ijk, p) {
+            for (&c, value) in fast.iter().zip(values) {
+                for (p, leaving_p) in value.into_iter().enumerate() {
+                    leaving[p][c] = match leaving_p {
                         Leaving::Nothing => 0.0,
                         Leaving::Own(own) => own,
                         Leaving::Through(form) => {
-                            through.push((c, ijk, p));
+                            through.push((c, g.position(c), p));
                             forms.push(form);
                             form.value(|up| tables[p].energy(temperature[up]))
                         }
@@ -964,26 +976,39 @@ impl ThermalSolver {
                 leaving,
             );
             // the energies through the fast cells' faces in the sub-step, and their sums
-            for &(a, f, ijk) in faces.iter() {
-                let e = transport.face_energy(a, f, ijk, leaving);
+            let energies: Vec<f64> =
+                faces.par_iter().with_min_len(FAST_MIN_LEN).map(|&(a, f, ijk)| transport.face_energy(a, f, ijk, leaving)).collect();
+            for (&(a, f, _), e) in faces.iter().zip(energies) {
                 face_energy[a][f] = e;
                 energy_flux[a][f] += e;
             }
             // the fast cells' update, as in `update_cells`
             let start: Vec<f64> = fast_transfer.iter().map(|&(c, ..)| temperature[c]).collect();
-            for &c in fast {
-                let ijk = g.position(c);
-                let mut net = 0.0;
-                let (mut moved_metal, mut moved_vapor) = (0.0, 0.0);
-                for a in 0..3 {
-                    let hi = canonical(a, c, ijk);
-                    net += face_energy[a][hi] - face_energy[a][c];
-                    moved_metal += step.face_volumes[0][a][c + s[a]] * scale - step.face_volumes[0][a][c] * scale;
-                    moved_vapor += step.face_volumes[1][a][c + s[a]] * scale - step.face_volumes[1][a][c] * scale;
-                }
-                let extra_metal = m1[c] - (m0[c] - moved_metal / vol);
-                let extra_vapor = v1[c] - (v0[c] - moved_vapor / vol);
-                update_cell(&sub, c, net / vol, extra_metal, extra_vapor, &mut enthalpy[c], &mut temperature[c]);
+            let face_energy_ro = &*face_energy;
+            let (enthalpy_ro, temperature_ro): (&[f64], &[f64]) = (enthalpy, temperature);
+            let updated: Vec<(f64, f64)> = fast
+                .par_iter()
+                .with_min_len(FAST_MIN_LEN)
+                .map(|&c| {
+                    let ijk = g.position(c);
+                    let mut net = 0.0;
+                    let (mut moved_metal, mut moved_vapor) = (0.0, 0.0);
+                    for a in 0..3 {
+                        let hi = canonical(a, c, ijk);
+                        net += face_energy_ro[a][hi] - face_energy_ro[a][c];
+                        moved_metal += step.face_volumes[0][a][c + s[a]] * scale - step.face_volumes[0][a][c] * scale;
+                        moved_vapor += step.face_volumes[1][a][c + s[a]] * scale - step.face_volumes[1][a][c] * scale;
+                    }
+                    let extra_metal = m1[c] - (m0[c] - moved_metal / vol);
+                    let extra_vapor = v1[c] - (v0[c] - moved_vapor / vol);
+                    let (mut e, mut t) = (enthalpy_ro[c], temperature_ro[c]);
+                    update_cell(&sub, c, net / vol, extra_metal, extra_vapor, &mut e, &mut t);
+                    (e, t)
+                })
+                .collect();
+            for (&c, &(e, t)) in fast.iter().zip(&updated) {
+                enthalpy[c] = e;
+                temperature[c] = t;
             }
             evaporation += apply_transfer(&sub, &fast_transfer, &start, vol, temperature, enthalpy);
         }

@@ -594,14 +594,24 @@ impl Mules {
         let s = grid.stride();
         let vol = grid.cell_volume();
         let alpha_ro: &[f64] = alpha;
-        for &(a, c, ijk) in fast_faces {
+        // (in parallel over the lists, each entry writing its own cell or face; chunks of at
+        // least MIN_LEN, as the lists may be short)
+        const MIN_LEN: usize = 512;
+        let anti = [SharedMut(self.anti[0].as_mut_ptr()), SharedMut(self.anti[1].as_mut_ptr()), SharedMut(self.anti[2].as_mut_ptr())];
+        fast_faces.par_iter().with_min_len(MIN_LEN).for_each(|&(a, c, ijk)| {
             let both = is_fast[c] && is_fast[c.wrapping_sub(s[a])];
-            self.anti[a][c] = if both { antidiffusive_flux(grid, alpha_ro, flux, a, c, ijk) } else { 0.0 };
-        }
+            let value = if both { antidiffusive_flux(grid, alpha_ro, flux, a, c, ijk) } else { 0.0 };
+            // SAFETY: each face (a, c) is listed once.
+            unsafe { *anti[a].at(c) = value };
+        });
+        let this_anti = &self.anti;
+        let updates: Vec<(f64, f64, f64, f64)> = fast
+            .par_iter()
+            .with_min_len(MIN_LEN)
+            .map(|&c| upwind_and_bounds(grid, alpha_ro, flux, this_anti, c, grid.position(c), tau, upper, None, None))
+            .collect();
         let mut outflow = 0.0;
-        for &c in fast {
-            let ijk = grid.position(c);
-            let (a_low, r_plus, r_minus, o) = upwind_and_bounds(grid, alpha_ro, flux, &self.anti, c, ijk, tau, upper, None, None);
+        for (&c, &(a_low, r_plus, r_minus, o)) in fast.iter().zip(&updates) {
             outflow += o;
             self.low[c] = a_low;
             self.r_plus[c] = r_plus;
@@ -611,16 +621,35 @@ impl Mules {
             grid.fill_periodic_halos(&mut self.r_plus);
             grid.fill_periodic_halos(&mut self.r_minus);
         }
-        for &(a, c, _) in fast_faces {
-            self.anti[a][c] = limited(self.anti[a][c], c, s[a], &self.r_plus, &self.r_minus);
-        }
-        for &(a, c, ijk) in fast_faces {
-            self.fast_volumes[a][c] += face_volume(grid, alpha_ro, flux, &self.anti[a], a, c, ijk, tau);
-        }
-        for &c in fast {
-            let anti = &self.anti;
-            let net = anti[0][c] - anti[0][c + s[0]] + anti[1][c] - anti[1][c + s[1]] + anti[2][c] - anti[2][c + s[2]];
-            alpha[c] = self.low[c] + tau / vol * net;
+        let anti = [SharedMut(self.anti[0].as_mut_ptr()), SharedMut(self.anti[1].as_mut_ptr()), SharedMut(self.anti[2].as_mut_ptr())];
+        let volumes = [
+            SharedMut(self.fast_volumes[0].as_mut_ptr()),
+            SharedMut(self.fast_volumes[1].as_mut_ptr()),
+            SharedMut(self.fast_volumes[2].as_mut_ptr()),
+        ];
+        let (rp, rm) = (&self.r_plus, &self.r_minus);
+        fast_faces.par_iter().with_min_len(MIN_LEN).for_each(|&(a, c, ijk)| {
+            // SAFETY: each face (a, c) is listed once; the face volume reads its own face's
+            // limited flux only.
+            unsafe {
+                let limited_flux = limited(*anti[a].at(c), c, s[a], rp, rm);
+                *anti[a].at(c) = limited_flux;
+                let phi = flux[a][c];
+                let v = if phi == 0.0 { 0.0 } else { face_volume_with(grid, alpha_ro, phi, limited_flux, a, c, ijk, tau) };
+                *volumes[a].at(c) += v;
+            }
+        });
+        let (low, anti) = (&self.low, &self.anti);
+        let values: Vec<f64> = fast
+            .par_iter()
+            .with_min_len(MIN_LEN)
+            .map(|&c| {
+                let net = anti[0][c] - anti[0][c + s[0]] + anti[1][c] - anti[1][c + s[1]] + anti[2][c] - anti[2][c + s[2]];
+                low[c] + tau / vol * net
+            })
+            .collect();
+        for (&c, &v) in fast.iter().zip(&values) {
+            alpha[c] = v;
         }
         outflow
     }
@@ -747,12 +776,20 @@ fn limited(f: f64, c: usize, stride: usize, rp: &[f64], rm: &[f64]) -> f64 {
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn face_volume(grid: &Grid, alpha: &[f64], flux: &[Vec<f64>; 3], anti: &[f64], a: usize, c: usize, ijk: [usize; 3], tau: f64) -> f64 {
-    let (n, s) = (grid.n, grid.stride());
     let phi = flux[a][c];
     if phi == 0.0 {
         return 0.0;
     }
-    let open = !grid.periodic[a] && (ijk[a] == 0 || ijk[a] == grid.n[a]);
+    face_volume_with(grid, alpha, phi, anti[c], a, c, ijk, tau)
+}
+
+/// [`face_volume`] with the face's flux `phi` (m³/s, nonzero) and limited antidiffusive flux
+/// `anti` (m³/s) given.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn face_volume_with(grid: &Grid, alpha: &[f64], phi: f64, anti: f64, a: usize, c: usize, ijk: [usize; 3], tau: f64) -> f64 {
+    let (n, s) = (grid.n, grid.stride());
+    let open = !grid.periodic[a] && (ijk[a] == 0 || ijk[a] == n[a]);
     let up = if phi > 0.0 {
         if open && ijk[a] == 0 {
             0.0
@@ -764,7 +801,7 @@ fn face_volume(grid: &Grid, alpha: &[f64], flux: &[Vec<f64>; 3], anti: &[f64], a
     } else {
         alpha[c]
     };
-    tau * (phi * up + anti[c])
+    tau * (phi * up + anti)
 }
 
 /// What one MULES step did.
