@@ -1186,7 +1186,7 @@ mod tests {
                 let dt = sim.next_dt(1.0);
                 sim.advance(dt).unwrap();
                 courant = courant.max(sim.last_vof.courant);
-                let (_, fast) = crate::thermal::fast_cells(&g, &sim.state.flux, dt, false);
+                let (_, fast) = crate::vof::isoadvector::cells_above(&g, &sim.state.flux, dt, 1.0);
                 fast_share = fast_share.max(fast.len() as f64 / g.cells() as f64);
             }
             let drift = (sim.state.total_enthalpy(&g) - sim.state.budget.initial) / sim.state.budget.initial;

@@ -271,6 +271,7 @@ pub fn evaporative_flux_and_slope(t: f64, p0: f64, lv: f64, m: f64, t_lv: f64) -
 }
 
 /// How a cell lets a phase out in the energy advection ([`ThermalSolver::advect`]).
+#[derive(Clone, Copy)]
 enum Leaving {
     /// None of the phase leaves the cell.
     Nothing,
@@ -571,39 +572,6 @@ fn apply_transfer(
     evaporation
 }
 
-/// The largest step Courant number Σ_out φΔt/V of the cells (as
-/// [`crate::vof::isoadvector::courant`] finds it) and, where it is above 1, the cells whose
-/// own number is above 1 (or every cell, with `all`), in index order.
-pub(crate) fn fast_cells(grid: &Grid, flux: &[Vec<f64>; 3], dt: f64, all: bool) -> (f64, Vec<usize>) {
-    let s = grid.stride();
-    let vol = grid.cell_volume();
-    let planes: Vec<(f64, Vec<usize>)> = (0..grid.n[2])
-        .into_par_iter()
-        .map(|k| {
-            let (mut m, mut list): (f64, Vec<usize>) = (0.0, Vec::new());
-            for j in 0..grid.n[1] {
-                for c in grid.row(j, k) {
-                    let mut out = 0.0;
-                    for a in 0..3 {
-                        out += (-flux[a][c]).max(0.0) + flux[a][c + s[a]].max(0.0);
-                    }
-                    let courant = out * dt / vol;
-                    m = m.max(courant);
-                    if courant > 1.0 || all {
-                        list.push(c);
-                    }
-                }
-            }
-            (m, list)
-        })
-        .collect();
-    let courant = planes.iter().fold(0.0f64, |m, p| m.max(p.0));
-    if courant <= 1.0 {
-        return (courant, Vec::new());
-    }
-    (courant, planes.into_iter().flat_map(|p| p.1).collect())
-}
-
 fn harmonic_one(ka: f64, kb: f64, h: f64) -> f32 {
     let s = ka + kb;
     if s > 0.0 {
@@ -651,6 +619,11 @@ struct SubCycleScratch {
     faces: Vec<(usize, usize, [usize; 3])>,
     /// Energy through each of those faces in one sub-step, J (read there only).
     face_energy: [Vec<f64>; 3],
+    /// A sub-step's results on the fast cells and faces (leaving enthalpies, face energies J,
+    /// new enthalpy J/m³ and temperature K), reused.
+    leaving_values: Vec<[Leaving; 3]>,
+    energies: Vec<f64>,
+    updated: Vec<(f64, f64)>,
 }
 
 /// Scratch space and solver of the energy equation (allocated once).
@@ -813,7 +786,11 @@ impl ThermalSolver {
     /// ([`ThermalSolver::advect_sub_cycled`]).
     pub fn advect(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &mut [f64], enthalpy: &mut [f64]) -> (f64, f64) {
         let g = self.grid.clone();
-        let (courant, fast) = fast_cells(&g, step.flux, step.dt, self.whole_domain_sub_cycles);
+        let (courant, mut fast) = crate::vof::isoadvector::cells_above(&g, step.flux, step.dt, 1.0);
+        if self.whole_domain_sub_cycles && courant > 1.0 {
+            let g = &g;
+            fast = (0..g.n[2]).flat_map(|k| (0..g.n[1]).flat_map(move |j| g.row(j, k))).collect();
+        }
         let subs = courant.ceil().max(1.0) as usize;
         if subs == 1 {
             return self.advect_once(phases, step, temperature, enthalpy);
@@ -867,8 +844,19 @@ impl ThermalSolver {
         // (1) the whole step
         self.leaving_and_face_energies(phases, step, temperature);
         let mut scratch = std::mem::take(&mut self.sub_cycle);
-        let SubCycleScratch { metal_start: m0, vapor_start: v0, metal_end: m1, vapor_end: v1, gas_end: gas, is_fast, faces, face_energy } =
-            &mut scratch;
+        let SubCycleScratch {
+            metal_start: m0,
+            vapor_start: v0,
+            metal_end: m1,
+            vapor_end: v1,
+            gas_end: gas,
+            is_fast,
+            faces,
+            face_energy,
+            leaving_values,
+            energies,
+            updated,
+        } = &mut scratch;
         for buffer in [&mut *m0, &mut *v0, &mut *m1, &mut *v1, &mut *gas] {
             buffer.resize(g.len(), 0.0);
         }
@@ -946,18 +934,17 @@ impl ThermalSolver {
             };
             // the fast cells' leaving enthalpies; a slow upstream cell lets out what it did in
             // (1) (each cell's in parallel, then written in the cells' order)
-            let values: Vec<[Leaving; 3]> = fast
-                .par_iter()
+            fast.par_iter()
                 .with_min_len(FAST_MIN_LEN)
                 .map(|&c| {
                     let ijk = g.position(c);
                     [0, 1, 2].map(|p| transport.leaving_value(c, ijk, p))
                 })
-                .collect();
+                .collect_into_vec(leaving_values);
             let mut through = Vec::new();
             let mut forms = Vec::new();
-            for (&c, value) in fast.iter().zip(values) {
-                for (p, leaving_p) in value.into_iter().enumerate() {
+            for (&c, value) in fast.iter().zip(leaving_values.iter()) {
+                for (p, &leaving_p) in value.iter().enumerate() {
                     leaving[p][c] = match leaving_p {
                         Leaving::Nothing => 0.0,
                         Leaving::Own(own) => own,
@@ -976,9 +963,12 @@ impl ThermalSolver {
                 leaving,
             );
             // the energies through the fast cells' faces in the sub-step, and their sums
-            let energies: Vec<f64> =
-                faces.par_iter().with_min_len(FAST_MIN_LEN).map(|&(a, f, ijk)| transport.face_energy(a, f, ijk, leaving)).collect();
-            for (&(a, f, _), e) in faces.iter().zip(energies) {
+            faces
+                .par_iter()
+                .with_min_len(FAST_MIN_LEN)
+                .map(|&(a, f, ijk)| transport.face_energy(a, f, ijk, leaving))
+                .collect_into_vec(energies);
+            for (&(a, f, _), &e) in faces.iter().zip(energies.iter()) {
                 face_energy[a][f] = e;
                 energy_flux[a][f] += e;
             }
@@ -986,8 +976,7 @@ impl ThermalSolver {
             let start: Vec<f64> = fast_transfer.iter().map(|&(c, ..)| temperature[c]).collect();
             let face_energy_ro = &*face_energy;
             let (enthalpy_ro, temperature_ro): (&[f64], &[f64]) = (enthalpy, temperature);
-            let updated: Vec<(f64, f64)> = fast
-                .par_iter()
+            fast.par_iter()
                 .with_min_len(FAST_MIN_LEN)
                 .map(|&c| {
                     let ijk = g.position(c);
@@ -1005,8 +994,8 @@ impl ThermalSolver {
                     update_cell(&sub, c, net / vol, extra_metal, extra_vapor, &mut e, &mut t);
                     (e, t)
                 })
-                .collect();
-            for (&c, &(e, t)) in fast.iter().zip(&updated) {
+                .collect_into_vec(updated);
+            for (&c, &(e, t)) in fast.iter().zip(updated.iter()) {
                 enthalpy[c] = e;
                 temperature[c] = t;
             }

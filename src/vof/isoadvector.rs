@@ -523,6 +523,39 @@ pub fn courant(grid: &Grid, flux: &[Vec<f64>; 3], dt: f64) -> f64 {
     courant_where(grid, flux, dt, |_| true)
 }
 
+/// The largest step Courant number Σ_out φΔt/V of the cells and the cells whose own number
+/// is above `threshold`, in index order (none when the largest is at most `threshold`).
+/// The local sub-cycles of MULES and of the energy advection take these as their fast cells.
+pub fn cells_above(grid: &Grid, flux: &[Vec<f64>; 3], dt: f64, threshold: f64) -> (f64, Vec<usize>) {
+    let s = grid.stride();
+    let vol = grid.cell_volume();
+    let planes: Vec<(f64, Vec<usize>)> = (0..grid.n[2])
+        .into_par_iter()
+        .map(|k| {
+            let (mut m, mut list): (f64, Vec<usize>) = (0.0, Vec::new());
+            for j in 0..grid.n[1] {
+                for c in grid.row(j, k) {
+                    let mut out = 0.0;
+                    for a in 0..3 {
+                        out += (-flux[a][c]).max(0.0) + flux[a][c + s[a]].max(0.0);
+                    }
+                    let courant = out * dt / vol;
+                    m = m.max(courant);
+                    if courant > threshold {
+                        list.push(c);
+                    }
+                }
+            }
+            (m, list)
+        })
+        .collect();
+    let courant = planes.iter().fold(0.0f64, |m, p| m.max(p.0));
+    if courant <= threshold {
+        return (courant, Vec::new());
+    }
+    (courant, planes.into_iter().flat_map(|p| p.1).collect())
+}
+
 /// The largest step Courant number Σ_out φΔt/V of the cells where `cell(c)` holds.
 pub fn courant_where(grid: &Grid, flux: &[Vec<f64>; 3], dt: f64, cell: impl Fn(usize) -> bool + Sync) -> f64 {
     let s = grid.stride();

@@ -72,6 +72,9 @@ pub struct Mules {
     /// The fast cells' face volumes over a step, m³ (read on their faces only).
     fast_volumes: [Vec<f64>; 3],
     local: LocalScratch,
+    /// A fast sub-step's cell results (α_low, R⁺, R⁻, outflow m³; then α), reused.
+    fast_updates: Vec<(f64, f64, f64, f64)>,
+    fast_values: Vec<f64>,
 }
 
 /// Buffers of [`Mules::step`]'s local sub-cycles.
@@ -144,6 +147,8 @@ impl Mules {
             fast_cell_steps: 0,
             fast_volumes: [grid.zeros(), grid.zeros(), grid.zeros()],
             local: LocalScratch::default(),
+            fast_updates: Vec::new(),
+            fast_values: Vec::new(),
         }
     }
 
@@ -273,30 +278,12 @@ impl Mules {
     ) {
         let tau = dt / subs as f64;
         let (n, s) = (grid.n, grid.stride());
-        let vol = grid.cell_volume();
         // the fast cells, in index order
-        let planes: Vec<Vec<usize>> = (0..n[2])
-            .into_par_iter()
-            .map(|k| {
-                let mut list = Vec::new();
-                for j in 0..n[1] {
-                    for c in grid.row(j, k) {
-                        let mut out = 0.0;
-                        for a in 0..3 {
-                            out += (-flux[a][c]).max(0.0) + flux[a][c + s[a]].max(0.0);
-                        }
-                        if out * dt / vol > SUB_COURANT {
-                            list.push(c);
-                        }
-                    }
-                }
-                list
-            })
-            .collect();
+        let (_, above) = super::isoadvector::cells_above(grid, flux, dt, SUB_COURANT);
         let mut scratch = std::mem::take(&mut self.local);
         let LocalScratch { fast, is_fast, faces } = &mut scratch;
         fast.clear();
-        fast.extend(planes.into_iter().flatten());
+        fast.extend(above);
         is_fast.clear();
         is_fast.resize(grid.len(), false);
         for &c in fast.iter() {
@@ -605,11 +592,11 @@ impl Mules {
             unsafe { *anti[a].at(c) = value };
         });
         let this_anti = &self.anti;
-        let updates: Vec<(f64, f64, f64, f64)> = fast
-            .par_iter()
+        let mut updates = std::mem::take(&mut self.fast_updates);
+        fast.par_iter()
             .with_min_len(MIN_LEN)
             .map(|&c| upwind_and_bounds(grid, alpha_ro, flux, this_anti, c, grid.position(c), tau, upper, None, None))
-            .collect();
+            .collect_into_vec(&mut updates);
         let mut outflow = 0.0;
         for (&c, &(a_low, r_plus, r_minus, o)) in fast.iter().zip(&updates) {
             outflow += o;
@@ -617,6 +604,7 @@ impl Mules {
             self.r_plus[c] = r_plus;
             self.r_minus[c] = r_minus;
         }
+        self.fast_updates = updates;
         if grid.periodic.iter().any(|&p| p) {
             grid.fill_periodic_halos(&mut self.r_plus);
             grid.fill_periodic_halos(&mut self.r_minus);
@@ -640,17 +628,18 @@ impl Mules {
             }
         });
         let (low, anti) = (&self.low, &self.anti);
-        let values: Vec<f64> = fast
-            .par_iter()
+        let mut values = std::mem::take(&mut self.fast_values);
+        fast.par_iter()
             .with_min_len(MIN_LEN)
             .map(|&c| {
                 let net = anti[0][c] - anti[0][c + s[0]] + anti[1][c] - anti[1][c + s[1]] + anti[2][c] - anti[2][c + s[2]];
                 low[c] + tau / vol * net
             })
-            .collect();
+            .collect_into_vec(&mut values);
         for (&c, &v) in fast.iter().zip(&values) {
             alpha[c] = v;
         }
+        self.fast_values = values;
         outflow
     }
 }
