@@ -825,8 +825,10 @@ impl ThermalSolver {
     ///    on the faces they share with fast cells, of (2).
     ///
     /// Each face's energy is one number for both its cells, so the transport conserves
-    /// energy exactly; a slow cell lets out at most what it held (its Courant number is at
-    /// most 1). This is two-level local time stepping: where the vapour of a keyhole runs
+    /// energy exactly; a slow cell lets out at most its volume (its Courant number is at
+    /// most 1; a phase flowing through it leaves partly with what came in, as in one
+    /// transport, where a fast upstream cell counts with its values of (1)). This is
+    /// two-level local time stepping: where the vapour of a keyhole runs
     /// at Courant 4–8 in a few percent of the cells, the rest are carried once instead of
     /// ⌈Co⌉ times.
     fn advect_sub_cycled(

@@ -64,7 +64,8 @@ pub struct Mules {
     start: Vec<f64>,
     /// Gauss–Seidel sweeps of the implicit predictor since [`Mules::new`].
     pub predictor_sweeps: usize,
-    /// Sub-cycle only the fast cells above sub-step Courant 0.5 ([`Mules::step`]); false:
+    /// Sub-cycle only the fast cells, whose step Courant number Σ_out φΔt/V is above 0.5,
+    /// and the source cells ([`Mules::step`]); false:
     /// every row with the phase takes every sub-step (the scheme before 2026-12-22).
     pub local_sub_cycles: bool,
     /// Cell sub-steps taken by the fast cells of the local sub-cycles (cells × sub-steps).
@@ -345,11 +346,8 @@ impl Mules {
                 fv[a][f] += self.fast_volumes[a][f];
             }
         }
-        // a source share that does not fit under the cell's cap goes on to the neighbours
-        // with room
-        if sources.iter().any(|&(c, _, _)| alpha[c] > upper.map_or(1.0, |u| u[c])) {
-            report.clipped_volume += restore_bounds(grid, alpha, upper);
-        }
+        // (a source share that did not fit under its cell's cap went on to the neighbours
+        // with room in the slow cells' bounding: the source rows are worked there)
         self.local = scratch;
     }
 
