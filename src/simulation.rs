@@ -1261,6 +1261,72 @@ mod tests {
         assert!((s_local / s_whole - 1.0).abs() < 0.01, "spreads {s_local:e} and {s_whole:e} m²");
     }
 
+    /// Local sub-cycles of the energy advection across periodic seams: a box periodic along x
+    /// and z under the prescribed rotation's field (u_x depends on z alone and w on x alone,
+    /// so it is periodic and divergence-free, and it crosses the seams fastest), at step
+    /// Courant numbers up to about 3 with a part of the cells fast (the faces across each
+    /// seam are held under their low twin's index): a uniform temperature stays uniform and
+    /// the enthalpy is conserved.
+    #[test]
+    fn local_sub_cycles_of_the_energy_keep_a_uniform_temperature_across_periodic_seams() {
+        // (a seam cell is fast: see the assertion on the corner cell below)
+        let text = r#"title = "a rotation field in a periodic box"
+[domain]
+size = [1.0, 0.0625, 1.0]
+cell = 0.0625
+substrate_top = 0.0
+[boundaries]
+x_min = "periodic"
+x_max = "periodic"
+y_min = "periodic"
+y_max = "periodic"
+z_min = "periodic"
+z_max = "periodic"
+ambient_temperature = 1500.0
+[time]
+end = 1.0
+max_dt = 0.1
+output_every = 1.0
+max_courant = 3.0
+[[initial.region]]
+shape = "sphere"
+center = [0.5, 0.0, 0.75]
+radius = 0.15
+phase = "metal"
+[flow]
+prescribed = "rotation"
+center = [0.5, 0.0, 0.5]
+axis = "y"
+period = 3.35
+[vof]
+scheme = "mules"
+[physics]
+convection = false
+radiation = false
+[output]
+fields = false
+plots = false
+"#;
+        let mut sim = Simulation::new(crate::case::load_str(text, "periodic rotation").unwrap());
+        let g = sim.setup.grid.clone();
+        let (mut fast_share, mut courant): (f64, f64) = (0.0, 0.0);
+        while !sim.finished() {
+            let dt = sim.next_dt(1.0);
+            sim.advance(dt).unwrap();
+            courant = courant.max(sim.last_vof.courant);
+            let (_, fast) = crate::vof::isoadvector::cells_above(&g, &sim.state.flux, dt, 1.0);
+            fast_share = fast_share.max(fast.len() as f64 / g.cells() as f64);
+        }
+        assert!(courant > 2.0, "the steps ran at Courant {courant}");
+        let (_, fast) = crate::vof::isoadvector::cells_above(&g, &sim.state.flux, 0.1, 1.0);
+        assert!(fast.contains(&g.idx(0, 0, 0)) && !fast.contains(&g.idx(8, 0, 8)), "the corner is fast, the centre slow");
+        assert!(fast_share > 0.05 && fast_share < 0.8, "a part of the cells is fast: {fast_share}");
+        let worst = crate::validate::cases::largest_temperature_deviation(&sim, 1500.0);
+        assert!(worst < 1e-6, "largest |T − 1500 K| = {worst:e}");
+        let drift = (sim.state.total_enthalpy(&g) - sim.state.budget.initial) / sim.state.budget.initial;
+        assert!(drift.abs() < 1e-12, "enthalpy drift {drift:e}");
+    }
+
     #[test]
     fn a_grain_with_a_non_finite_velocity_stops_the_run() {
         let text = crate::case::demo::DEMO_CASE.to_string()
