@@ -1162,6 +1162,22 @@ mod tests {
         assert!((variance / expected - 1.0).abs() < 1e-6, "variance {variance:e}, expected {expected:e}");
     }
 
+    /// Runs `sim` to its end in steps of its own choosing (outputs at 1 s); returns the
+    /// largest step Courant number of the VOF advection and the largest share of cells above
+    /// Courant 1 (the energy advection's fast cells) of any step.
+    fn run_counting_fast_cells(sim: &mut Simulation) -> (f64, f64) {
+        let g = sim.setup.grid.clone();
+        let (mut courant, mut fast_share): (f64, f64) = (0.0, 0.0);
+        while !sim.finished() {
+            let dt = sim.next_dt(1.0);
+            sim.advance(dt).unwrap();
+            courant = courant.max(sim.last_vof.courant);
+            let (_, fast) = crate::vof::isoadvector::cells_above(&g, &sim.state.flux, dt, 1.0);
+            fast_share = fast_share.max(fast.len() as f64 / g.cells() as f64);
+        }
+        (courant, fast_share)
+    }
+
     /// Local sub-cycles of the energy advection (only the cells above Courant 1 are carried
     /// in ⌈Co⌉ sub-steps) in LeVeque's 3D deformation at step Courant numbers up to 3, where
     /// the speed runs from 0 to its largest: a uniform temperature stays uniform and the
@@ -1181,14 +1197,7 @@ mod tests {
             let mut sim = Simulation::new(crate::case::load_str(text, "deformation").unwrap());
             sim.thermal.whole_domain_sub_cycles = whole;
             let g = sim.setup.grid.clone();
-            let (mut fast_share, mut courant): (f64, f64) = (0.0, 0.0);
-            while !sim.finished() {
-                let dt = sim.next_dt(1.0);
-                sim.advance(dt).unwrap();
-                courant = courant.max(sim.last_vof.courant);
-                let (_, fast) = crate::vof::isoadvector::cells_above(&g, &sim.state.flux, dt, 1.0);
-                fast_share = fast_share.max(fast.len() as f64 / g.cells() as f64);
-            }
+            let (courant, fast_share) = run_counting_fast_cells(&mut sim);
             let drift = (sim.state.total_enthalpy(&g) - sim.state.budget.initial) / sim.state.budget.initial;
             assert!(drift.abs() < drift_bound, "enthalpy drift {drift:e}");
             (sim, fast_share, courant)
@@ -1309,14 +1318,7 @@ plots = false
 "#;
         let mut sim = Simulation::new(crate::case::load_str(text, "periodic rotation").unwrap());
         let g = sim.setup.grid.clone();
-        let (mut fast_share, mut courant): (f64, f64) = (0.0, 0.0);
-        while !sim.finished() {
-            let dt = sim.next_dt(1.0);
-            sim.advance(dt).unwrap();
-            courant = courant.max(sim.last_vof.courant);
-            let (_, fast) = crate::vof::isoadvector::cells_above(&g, &sim.state.flux, dt, 1.0);
-            fast_share = fast_share.max(fast.len() as f64 / g.cells() as f64);
-        }
+        let (courant, fast_share) = run_counting_fast_cells(&mut sim);
         assert!(courant > 2.0, "the steps ran at Courant {courant}");
         let (_, fast) = crate::vof::isoadvector::cells_above(&g, &sim.state.flux, 0.1, 1.0);
         assert!(fast.contains(&g.idx(0, 0, 0)) && !fast.contains(&g.idx(8, 0, 8)), "the corner is fast, the centre slow");
