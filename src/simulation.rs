@@ -546,8 +546,8 @@ impl Simulation {
             let params = crate::flow::ns::FlowParams {
                 gravity: c.physics.gravity,
                 faces: setup.faces,
-                pressure_tolerance: 1e-10,
-                viscous_tolerance: 1e-10,
+                pressure_tolerance: c.solver.pressure_tolerance,
+                viscous_tolerance: c.solver.viscous_tolerance,
                 max_iterations: 200,
                 semi_lagrangian: c.flow.momentum_advection == crate::case::MomentumAdvection::SemiLagrangian,
             };

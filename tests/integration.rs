@@ -113,6 +113,8 @@ fn bad_input_is_refused_with_exit_2_naming_key_line_value_and_range() {
             &["materials.metal.permeability_coefficient", "kg/(m^3 s)", "> 0"],
         ),
         ("end not positive", &SMALL.replace("end = 60e-6", "end = -1.0"), &["time.end", "> 0 s"]),
+        ("pressure tolerance of 1", &(SMALL.to_string() + "[solver]\npressure_tolerance = 1.0\n"), &["solver.pressure_tolerance", "(relative residual)", "< 1"]),
+        ("viscous tolerance not positive", &(SMALL.to_string() + "[solver]\nviscous_tolerance = 0.0\n"), &["solver.viscous_tolerance", "> 0"]),
         (
             "recoil less thrust without evaporation",
             &(SMALL.to_string() + "[physics]\nrecoil_less_thrust = true\n"),

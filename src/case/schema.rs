@@ -788,6 +788,14 @@ pub struct Solver {
     /// Most enthalpy iterations per step.
     #[serde(default = "default_nonlinear_iters")]
     pub enthalpy_max_iterations: usize,
+    /// The flow's pressure solve (the projection, Eq. 18's continuity) stops at this
+    /// residual relative to the 2-norm of its right-hand side.
+    #[serde(default = "default_flow_tol")]
+    pub pressure_tolerance: f64,
+    /// The flow's three viscous predictor solves (Eq. 20's ∇·(μ∇u), implicit) stop at this
+    /// residual relative to the 2-norm of their right-hand sides.
+    #[serde(default = "default_flow_tol")]
+    pub viscous_tolerance: f64,
 }
 
 impl Default for Solver {
@@ -798,6 +806,8 @@ impl Default for Solver {
             thermal_max_iterations: default_linear_iters(),
             enthalpy_tolerance: default_nonlinear_tol(),
             enthalpy_max_iterations: default_nonlinear_iters(),
+            pressure_tolerance: default_flow_tol(),
+            viscous_tolerance: default_flow_tol(),
         }
     }
 }
@@ -816,6 +826,9 @@ fn default_linear_tol() -> f64 {
 }
 fn default_linear_iters() -> usize {
     200
+}
+fn default_flow_tol() -> f64 {
+    1e-10
 }
 fn default_nonlinear_tol() -> f64 {
     1e-2

@@ -615,7 +615,7 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
         );
     }
     if let Some(gas) = case.time.max_gas_courant {
-        if cx.range(&["time", "max_gas_courant"], gas, "(Courant number)", Open(0.0), Closed(10.0))
+        if cx.range(&["time", "max_gas_courant"], gas, "(Courant number)", Open(0.0), Closed(20.0))
             && gas > 1.0
             && case.flow.momentum_advection != MomentumAdvection::SemiLagrangian
         {
@@ -673,6 +673,8 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
     if s.enthalpy_max_iterations == 0 {
         cx.fail(&["solver", "enthalpy_max_iterations"], "0", "must be >= 1");
     }
+    cx.range(&["solver", "pressure_tolerance"], s.pressure_tolerance, "(relative residual)", Open(0.0), Open(1.0));
+    cx.range(&["solver", "viscous_tolerance"], s.viscous_tolerance, "(relative residual)", Open(0.0), Open(1.0));
 
     // [powder] and [time] dem_dt
     let mut powder = None;

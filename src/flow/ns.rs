@@ -836,10 +836,11 @@ impl FlowSolver {
                     }
                     let q = [f[0] as isize, f[1] as isize, f[2] as isize];
                     let u = this.face_value(vel, a, q);
-                    // advection (uⁿ·∇)uⁿ, first-order upwind on the staggered grid
+                    // advection (uⁿ·∇)uⁿ, first-order upwind on the staggered grid (the
+                    // semi-Lagrangian carry below needs none of it)
                     let mut adv = 0.0;
                     for b in 0..3 {
-                        if n[b] == 1 && g.periodic[b] {
+                        if this.params.semi_lagrangian || (n[b] == 1 && g.periodic[b]) {
                             continue;
                         }
                         // transport velocity of axis b at this face
