@@ -153,6 +153,7 @@ impl Simulation {
             "budget",
             &[b.initial, b.incident, b.absorbed, b.surface_loss, b.boundary_inflow, b.advected_out, b.dissipation, b.evaporation],
         );
+        w.f64("budget.bounding", b.bounding);
         w.f64s(
             "volumes",
             &[
@@ -259,6 +260,8 @@ impl Simulation {
             advected_out: b[5],
             dissipation: b[6],
             evaporation: b[7],
+            // (checkpoints written before the bounding was counted lack the record)
+            bounding: c.f64("budget.bounding").unwrap_or(0.0),
         };
         let v = c.f64s_of("volumes", 8)?;
         s.outflow_volume = [v[0], v[1]];

@@ -148,7 +148,8 @@ pub struct RunSummary {
     /// The energy budget since t = 0, J: initial enthalpy, laser energy incident and
     /// absorbed, surface losses (convection, radiation, evaporative cooling), net conduction
     /// in through fixed-temperature faces, enthalpy out through open faces, the evaporated
-    /// metal's enthalpy beyond the vapour's, viscous dissipation.
+    /// metal's enthalpy beyond the vapour's, viscous dissipation, and the enthalpy the VOF
+    /// bounding gave (not a source: part of the energy error).
     pub energy_budget_j: crate::state::EnergyBudget,
     pub warnings: Vec<String>,
     /// The grains, when the case has `[powder]`.

@@ -285,9 +285,10 @@ impl Simulation {
             dt,
             inflow_temperature: t_in,
         };
-        let (out, evaporation) = self.thermal.advect(&phases, &step, &mut s.temperature, &mut s.enthalpy);
-        s.budget.advected_out += self.comm.sum(out);
-        s.budget.evaporation += self.comm.sum(evaporation);
+        let moved = self.thermal.advect(&phases, &step, &mut s.temperature, &mut s.enthalpy);
+        s.budget.advected_out += self.comm.sum(moved.out_of_domain);
+        s.budget.evaporation += self.comm.sum(moved.evaporation);
+        s.budget.bounding += self.comm.sum(moved.bounding);
         self.comm.exchange_halos(&self.setup.grid, &mut s.temperature);
         self.thermal.update_interface(&s.metal);
         self.timers.add("energy advection", clock);

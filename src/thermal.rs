@@ -534,14 +534,16 @@ impl Transport<'_> {
 
 /// One cell's update in the energy advection: its enthalpy (`e`, J/m³) less the net energy
 /// out of it per volume (J/m³), plus the bounding's share of the fraction changes at its
-/// temperature, and the temperature (`t`, K) from the new enthalpy.
+/// temperature, and the temperature (`t`, K) from the new enthalpy. Returns that share,
+/// J/m³ (with the transfer's fraction changes in it on a transfer cell).
 #[inline]
-fn update_cell(phases: &Phases, c: usize, net_per_volume: f64, extra_metal: f64, extra_vapor: f64, e: &mut f64, t: &mut f64) {
+fn update_cell(phases: &Phases, c: usize, net_per_volume: f64, extra_metal: f64, extra_vapor: f64, e: &mut f64, t: &mut f64) -> f64 {
     let t_c = *t;
     let e_gas = phases.gas_table.energy(t_c);
     let bounding = extra_metal * (phases.metal_table.energy(t_c) - e_gas) + extra_vapor * (phases.vapor_table.energy(t_c) - e_gas);
     *e = *e - net_per_volume + bounding;
     *t = phases.temperature(c, *e, t_c);
+    bounding
 }
 
 /// The mass transfer in the energy advection: the cell update read the transfer's fraction
@@ -550,7 +552,8 @@ fn update_cell(phases: &Phases, c: usize, net_per_volume: f64, extra_metal: f64,
 /// the vapour arrives with their own enthalpies. `transfer` = (cell, metal fraction
 /// removed, vapour fraction added, vapour enthalpy per volume J/m³), `start` the cells'
 /// temperatures before the update (K). Returns the enthalpy the evaporated metal had
-/// beyond that of the vapour formed, J.
+/// beyond that of the vapour formed, J, and what the cell updates had read as bounding, J
+/// (to be taken from their bounding sum).
 fn apply_transfer(
     phases: &Phases,
     transfer: &[(usize, f64, f64, f64)],
@@ -558,8 +561,9 @@ fn apply_transfer(
     vol: f64,
     temperature: &mut [f64],
     enthalpy: &mut [f64],
-) -> f64 {
+) -> (f64, f64) {
     let mut evaporation = 0.0;
+    let mut read_as_bounding_total = 0.0;
     for (&(c, removed, added, e_vapor), &t_c) in transfer.iter().zip(start) {
         let e_gas = phases.gas_table.energy(t_c);
         let e_metal = phases.metal_table.energy(t_c);
@@ -568,8 +572,25 @@ fn apply_transfer(
         enthalpy[c] += actual - read_as_bounding;
         temperature[c] = phases.temperature(c, enthalpy[c], temperature[c]);
         evaporation += (removed * e_metal - added * e_vapor) * vol;
+        read_as_bounding_total += read_as_bounding * vol;
     }
-    evaporation
+    (evaporation, read_as_bounding_total)
+}
+
+/// What the energy advection ([`ThermalSolver::advect`]) moved across the budget's lines, J
+/// (local to the block).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AdvectedEnergy {
+    /// Energy carried out through open faces, net, J.
+    pub out_of_domain: f64,
+    /// Enthalpy the evaporated metal had beyond that of the vapour formed (Eq. 4), J.
+    pub evaporation: f64,
+    /// Enthalpy the VOF bounding gave: where a step's fractions differ from what its face
+    /// volumes and the mass transfer moved (isoAdvector's last-resort clip and its
+    /// hand-back, MULES's bound restoration), the difference holds its phase's enthalpy at
+    /// the cell's temperature in place of gas's. Not conserved and not a physical source:
+    /// it shows in the energy error, J.
+    pub bounding: f64,
 }
 
 fn harmonic_one(ka: f64, kb: f64, h: f64) -> f32 {
@@ -623,7 +644,7 @@ struct SubCycleScratch {
     /// new enthalpy J/m³ and temperature K), reused.
     leaving_values: Vec<[Leaving; 3]>,
     energies: Vec<f64>,
-    updated: Vec<(f64, f64)>,
+    updated: Vec<(f64, f64, f64)>,
 }
 
 /// Scratch space and solver of the energy equation (allocated once).
@@ -774,8 +795,10 @@ impl ThermalSolver {
     /// fraction added, enthalpy per volume of the vapour formed (J/m³)): the metal leaves
     /// with its enthalpy at the cell's temperature and the vapour brings its own (Eq. 4);
     /// the gas they displace or let in moved with the face fluxes, whose divergence carries
-    /// the transfer. Returns the energy out through open faces and the enthalpy the
-    /// evaporated metal had beyond that of the vapour formed, J (local).
+    /// the transfer. Returns the energy out through open faces, the enthalpy the
+    /// evaporated metal had beyond that of the vapour formed, and the enthalpy the bounding
+    /// gave (its fraction changes at each cell's temperature: not conserved, and not a
+    /// physical source), J (local); [`AdvectedEnergy`].
     ///
     /// Above a step Courant number of 1 (the vapour of a keyhole with
     /// `time.max_gas_courant` > 1) the cells above Courant 1 are sub-cycled: n = ⌈Co⌉
@@ -784,7 +807,7 @@ impl ThermalSolver {
     /// the face volumes does to them, so each sub-step is the Courant ≤ 1 transport above.
     /// The other cells are carried once, over the whole step
     /// ([`ThermalSolver::advect_sub_cycled`]).
-    pub fn advect(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &mut [f64], enthalpy: &mut [f64]) -> (f64, f64) {
+    pub fn advect(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &mut [f64], enthalpy: &mut [f64]) -> AdvectedEnergy {
         let g = self.grid.clone();
         let (courant, mut fast) = crate::vof::isoadvector::cells_above(&g, step.flux, step.dt, 1.0);
         if self.whole_domain_sub_cycles && courant > 1.0 {
@@ -799,14 +822,14 @@ impl ThermalSolver {
     }
 
     /// One transport of [`ThermalSolver::advect`] at a step Courant number of at most 1.
-    fn advect_once(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &mut [f64], enthalpy: &mut [f64]) -> (f64, f64) {
+    fn advect_once(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &mut [f64], enthalpy: &mut [f64]) -> AdvectedEnergy {
         let g = self.grid.clone();
         self.leaving_and_face_energies(phases, step, temperature);
         let energy_flux = self.energy_flux.as_ref().expect("set by leaving_and_face_energies");
         // energy out through the non-periodic boundary faces (only open ones carry flux)
         let out_of_domain = crate::vof::boundary_outflow(&g, energy_flux);
-        let evaporation = self.update_cells(phases, step, None, temperature, enthalpy);
-        (out_of_domain, evaporation)
+        let (evaporation, bounding) = self.update_cells(phases, step, None, temperature, enthalpy);
+        AdvectedEnergy { out_of_domain, evaporation, bounding }
     }
 
     /// [`ThermalSolver::advect`] above Courant 1, with local sub-cycles. `fast` lists the
@@ -839,7 +862,7 @@ impl ThermalSolver {
         fast: &[usize],
         temperature: &mut [f64],
         enthalpy: &mut [f64],
-    ) -> (f64, f64) {
+    ) -> AdvectedEnergy {
         let g = self.grid.clone();
         let (n, s) = (g.n, g.stride());
         let vol = g.cell_volume();
@@ -911,6 +934,7 @@ impl ThermalSolver {
         let tables = [phases.metal_table, phases.vapor_table, phases.gas_table];
         let scale = 1.0 / subs as f64;
         let mut evaporation = 0.0;
+        let mut bounding = 0.0;
         for m in 0..subs {
             let (w0, w1) = (m as f64 / subs as f64, (m + 1) as f64 / subs as f64);
             for &c in fast {
@@ -993,15 +1017,18 @@ impl ThermalSolver {
                     let extra_metal = m1[c] - (m0[c] - moved_metal / vol);
                     let extra_vapor = v1[c] - (v0[c] - moved_vapor / vol);
                     let (mut e, mut t) = (enthalpy_ro[c], temperature_ro[c]);
-                    update_cell(&sub, c, net / vol, extra_metal, extra_vapor, &mut e, &mut t);
-                    (e, t)
+                    let b = update_cell(&sub, c, net / vol, extra_metal, extra_vapor, &mut e, &mut t);
+                    (e, t, b)
                 })
                 .collect_into_vec(updated);
-            for (&c, &(e, t)) in fast.iter().zip(updated.iter()) {
+            for (&c, &(e, t, b)) in fast.iter().zip(updated.iter()) {
                 enthalpy[c] = e;
                 temperature[c] = t;
+                bounding += b * vol;
             }
-            evaporation += apply_transfer(&sub, &fast_transfer, &start, vol, temperature, enthalpy);
+            let (evaporated, read_as_bounding) = apply_transfer(&sub, &fast_transfer, &start, vol, temperature, enthalpy);
+            evaporation += evaporated;
+            bounding -= read_as_bounding;
         }
         for p in 0..2 {
             for &(c, ..) in &fast_transfer {
@@ -1015,9 +1042,9 @@ impl ThermalSolver {
         }
         let out_of_domain = crate::vof::boundary_outflow(&g, energy_flux);
         // (3) the slow cells, once
-        evaporation += self.update_cells(phases, step, Some(is_fast.as_slice()), temperature, enthalpy);
+        let (evaporated, bounded) = self.update_cells(phases, step, Some(is_fast.as_slice()), temperature, enthalpy);
         self.sub_cycle = scratch;
-        (out_of_domain, evaporation)
+        AdvectedEnergy { out_of_domain, evaporation: evaporation + evaporated, bounding: bounding + bounded }
     }
 
     /// Steps (1) and (2) of [`ThermalSolver::advect`] over the whole step: the enthalpy each
@@ -1141,7 +1168,7 @@ impl ThermalSolver {
         skip: Option<&[bool]>,
         temperature: &mut [f64],
         enthalpy: &mut [f64],
-    ) -> f64 {
+    ) -> (f64, f64) {
         let g = self.grid.clone();
         let (n, s) = (g.n, g.stride());
         let vol = g.cell_volume();
@@ -1154,25 +1181,36 @@ impl ThermalSolver {
         let transfer_start: Vec<f64> = transfer.iter().map(|&(c, ..)| temperature[c]).collect();
         let (e_ptr, t_ptr) = (SharedMut(enthalpy.as_mut_ptr()), SharedMut(temperature.as_mut_ptr()));
         let ef = self.energy_flux.as_ref().expect("set by leaving_and_face_energies");
-        (0..n[2]).into_par_iter().for_each(|k| {
-            for j in 0..n[1] {
-                for c in g.row(j, k) {
-                    if skip.is_some_and(|skip| skip[c]) {
-                        continue;
-                    }
-                    let net = ef[0][c + s[0]] - ef[0][c] + ef[1][c + s[1]] - ef[1][c] + ef[2][c + s[2]] - ef[2][c];
-                    // the bounding's share of the fraction changes
-                    let moved = |dv: &[Vec<f64>; 3]| dv[0][c + s[0]] - dv[0][c] + dv[1][c + s[1]] - dv[1][c] + dv[2][c + s[2]] - dv[2][c];
-                    let extra_metal = phases.metal[c] - (before.0[c] - moved(&face_volumes[0]) / vol);
-                    let extra_vapor = phases.vapor[c] - (before.1[c] - moved(&face_volumes[1]) / vol);
-                    if net != 0.0 || extra_metal != 0.0 || extra_vapor != 0.0 {
-                        // SAFETY: plane k is written by this task only.
-                        unsafe { update_cell(phases, c, net / vol, extra_metal, extra_vapor, &mut *e_ptr.at(c), &mut *t_ptr.at(c)) };
+        // the bounding's enthalpy of each plane, J/m³ (summed in the planes' order below, so
+        // the total does not depend on the threads)
+        let bounding_by_plane: Vec<f64> = (0..n[2])
+            .into_par_iter()
+            .map(|k| {
+                let mut bounding = 0.0;
+                for j in 0..n[1] {
+                    for c in g.row(j, k) {
+                        if skip.is_some_and(|skip| skip[c]) {
+                            continue;
+                        }
+                        let net = ef[0][c + s[0]] - ef[0][c] + ef[1][c + s[1]] - ef[1][c] + ef[2][c + s[2]] - ef[2][c];
+                        // the bounding's share of the fraction changes
+                        let moved =
+                            |dv: &[Vec<f64>; 3]| dv[0][c + s[0]] - dv[0][c] + dv[1][c + s[1]] - dv[1][c] + dv[2][c + s[2]] - dv[2][c];
+                        let extra_metal = phases.metal[c] - (before.0[c] - moved(&face_volumes[0]) / vol);
+                        let extra_vapor = phases.vapor[c] - (before.1[c] - moved(&face_volumes[1]) / vol);
+                        if net != 0.0 || extra_metal != 0.0 || extra_vapor != 0.0 {
+                            // SAFETY: plane k is written by this task only.
+                            bounding += unsafe {
+                                update_cell(phases, c, net / vol, extra_metal, extra_vapor, &mut *e_ptr.at(c), &mut *t_ptr.at(c))
+                            };
+                        }
                     }
                 }
-            }
-        });
-        let evaporation = apply_transfer(phases, &transfer, &transfer_start, vol, temperature, enthalpy);
+                bounding
+            })
+            .collect();
+        let (evaporation, read_as_bounding) = apply_transfer(phases, &transfer, &transfer_start, vol, temperature, enthalpy);
+        let bounding = bounding_by_plane.iter().sum::<f64>() * vol - read_as_bounding;
         if let Some(f) = self.vapor_formed.as_mut() {
             for &(c, ..) in step.transfer {
                 f[0][c] = 0.0;
@@ -1180,7 +1218,7 @@ impl ThermalSolver {
             }
         }
         g.fill_zero_gradient_halos(temperature);
-        evaporation
+        (evaporation, bounding)
     }
 
     /// Sets the enthalpy field consistent with a temperature field.
@@ -1846,6 +1884,117 @@ mod tests {
             for (q, e) in err_with.iter().chain(&err_against).enumerate() {
                 assert!(e.abs() < 1e-12, "mist {mist:e}, place {}: enthalpy off by {e:e} (relative)", q % (n - 1));
             }
+        }
+    }
+
+    /// The bounding's enthalpy is counted, and only it: on a periodic line of three cells of
+    /// half metal at 2000 K, cell 0 ends the step with 0.1 more metal than its face volumes
+    /// brought (as a clip would leave it), and cell 1 evaporates 0.05 of metal into 0.02 of
+    /// vapour (the transfer, not bounding). At rest and in two sub-cycles of a Courant 2 flow
+    /// around the line the advection reports 0.1 V (e_metal − e_gas)(2000 K) as bounding,
+    /// the transfer's enthalpy as evaporation (at rest), and cell 0's enthalpy gains the
+    /// bounding's.
+    #[test]
+    fn the_bounding_enthalpy_is_counted_apart_from_the_transfer() {
+        use crate::materials::{argon, ti6al4v, ti6al4v_vapor};
+        let (h, dt, t0) = (10e-6, 1e-9, 2000.0);
+        let g = Grid::new([3, 1, 1], h, [0.0; 3], [true, true, true], 2);
+        let vol = g.cell_volume();
+        let tmax = crate::case::TABLE_T_MAX;
+        let (metal_t, gas_t, vapor_t) = (
+            ThermalTable::new(&ti6al4v(), true, tmax),
+            ThermalTable::new(&argon(), false, tmax),
+            ThermalTable::new(&ti6al4v_vapor(), false, tmax),
+        );
+        let params = ThermalParams {
+            linear_tolerance: 1e-10,
+            tolerance_from_first_step: false,
+            linear_max_iterations: 100,
+            enthalpy_tolerance: 1e-6,
+            surface_tolerance: 0.1,
+            max_iterations: 10,
+            convection: false,
+            radiation: false,
+            convection_coefficient: 0.0,
+            emissivity: 0.0,
+            reference_temperature: 300.0,
+            evaporative_cooling: None,
+            face_temperature: [None; 6],
+        };
+        let cells: Vec<usize> = (0..3).map(|i| g.idx(i, 0, 0)).collect();
+        let e_vapor_formed = vapor_t.energy(3500.0);
+        for courant in [0.0, 2.0] {
+            let before_metal = {
+                let mut m = g.zeros();
+                cells.iter().for_each(|&c| m[c] = 0.5);
+                m
+            };
+            let before_vapor = g.zeros();
+            let (mut after_metal, mut after_vapor) = (before_metal.clone(), before_vapor.clone());
+            after_metal[cells[0]] += 0.1; // the bounding
+            after_metal[cells[1]] -= 0.05; // the transfer
+            after_vapor[cells[1]] += 0.02;
+            let gas: Vec<f64> = after_metal.iter().zip(&after_vapor).map(|(m, v)| 1.0 - m - v).collect();
+            let before_gas: Vec<f64> = before_metal.iter().map(|m| 1.0 - m).collect();
+            // a uniform flow along +x at the Courant number given (every face, with the
+            // periodic twin), carrying half metal
+            let flux_x = courant * vol / dt;
+            let mut flux = [g.zeros(), g.zeros(), g.zeros()];
+            let mut metal_faces = [g.zeros(), g.zeros(), g.zeros()];
+            for i in 0..=3 {
+                let f = g.idx(i, 0, 0);
+                flux[0][f] = flux_x;
+                metal_faces[0][f] = 0.5 * flux_x * dt;
+            }
+            let faces = [metal_faces, [g.zeros(), g.zeros(), g.zeros()]];
+            let start = Phases {
+                metal: &before_metal,
+                gas: &before_gas,
+                vapor: &before_vapor,
+                metal_table: &metal_t,
+                gas_table: &gas_t,
+                vapor_table: &vapor_t,
+            };
+            let mut solver = ThermalSolver::new(&g, params.clone());
+            let mut temperature = g.zeros();
+            cells.iter().for_each(|&c| temperature[c] = t0);
+            let mut enthalpy = g.zeros();
+            solver.enthalpy_from_temperature(&start, &temperature, &mut enthalpy);
+            let e0 = enthalpy.clone();
+            let phases = Phases { metal: &after_metal, gas: &gas, vapor: &after_vapor, ..start };
+            let transfer = [(cells[1], 0.05, 0.02, e_vapor_formed)];
+            let step = PhaseTransport {
+                flux: &flux,
+                face_volumes: &faces,
+                before: (&before_metal, &before_vapor),
+                transfer: &transfer,
+                dt,
+                inflow_temperature: 300.0,
+            };
+            let moved = solver.advect(&phases, &step, &mut temperature, &mut enthalpy);
+            let expected = 0.1 * vol * (metal_t.energy(t0) - gas_t.energy(t0));
+            assert!(
+                ((moved.bounding - expected) / expected).abs() < 1e-12,
+                "Courant {courant}: bounding {:e} J, expected {expected:e} J",
+                moved.bounding
+            );
+            if courant == 0.0 {
+                // (sub-cycled, the second half of the transfer leaves cell 1 at the
+                // temperature the first half's hotter vapour gave it)
+                let evaporated = (0.05 * metal_t.energy(t0) - 0.02 * e_vapor_formed) * vol;
+                assert!(((moved.evaporation - evaporated) / evaporated).abs() < 1e-12, "{:?}", moved);
+            }
+            assert_eq!(moved.out_of_domain, 0.0);
+            let gained = (enthalpy[cells[0]] - e0[cells[0]]) * vol;
+            assert!(
+                ((gained - expected) / expected).abs() < 1e-9,
+                "Courant {courant}: cell 0 gained {gained:e} J, expected {expected:e} J"
+            );
+            assert!(
+                (temperature[cells[0]] - t0).abs() < 1e-6,
+                "Courant {courant}: the bounding moved cell 0 to {} K",
+                temperature[cells[0]]
+            );
         }
     }
 

@@ -114,6 +114,13 @@ fn bad_input_is_refused_with_exit_2_naming_key_line_value_and_range() {
         ),
         ("end not positive", &SMALL.replace("end = 60e-6", "end = -1.0"), &["time.end", "> 0 s"]),
         ("pressure tolerance of 1", &(SMALL.to_string() + "[solver]\npressure_tolerance = 1.0\n"), &["solver.pressure_tolerance", "(relative residual)", "< 1"]),
+        ("gas Courant above 20", &SMALL.replace("max_dt = 2e-6", "max_dt = 2e-6\nmax_gas_courant = 25.0"), &["time.max_gas_courant", "25", "<= 20"]),
+        (
+            "gas Courant above 1 without semi-Lagrangian momentum",
+            &(SMALL.replace("max_dt = 2e-6", "max_dt = 2e-6\nmax_gas_courant = 8.0") + "[physics]\nflow = true\n"),
+            &["time.max_gas_courant", "semi-lagrangian"],
+        ),
+        ("nine metal sub-cycles", &SMALL.replace("max_dt = 2e-6", "max_dt = 2e-6\nmetal_sub_cycles = 9"), &["time.metal_sub_cycles", "9", "1 to 8"]),
         ("viscous tolerance not positive", &(SMALL.to_string() + "[solver]\nviscous_tolerance = 0.0\n"), &["solver.viscous_tolerance", "> 0"]),
         (
             "recoil less thrust without evaporation",
