@@ -533,17 +533,23 @@ impl Transport<'_> {
 }
 
 /// One cell's update in the energy advection: its enthalpy (`e`, J/m³) less the net energy
-/// out of it per volume (J/m³), plus the bounding's share of the fraction changes at its
-/// temperature, and the temperature (`t`, K) from the new enthalpy. Returns that share,
-/// J/m³ (with the transfer's fraction changes in it on a transfer cell).
+/// out of it per volume (J/m³), plus the bounding's enthalpy (J/m³,
+/// [`ThermalSolver::bounding_enthalpies`]) and, on a transfer cell, the transfer's fraction
+/// changes (metal fraction removed, vapour fraction added) read as metal replaced by gas and
+/// gas by vapour at its temperature ([`apply_transfer`] puts the real enthalpies in their
+/// place), and the temperature (`t`, K) from the new enthalpy.
 #[inline]
-fn update_cell(phases: &Phases, c: usize, net_per_volume: f64, extra_metal: f64, extra_vapor: f64, e: &mut f64, t: &mut f64) -> f64 {
+fn update_cell(phases: &Phases, c: usize, net_per_volume: f64, bounding: f64, transfer: (f64, f64), e: &mut f64, t: &mut f64) {
     let t_c = *t;
-    let e_gas = phases.gas_table.energy(t_c);
-    let bounding = extra_metal * (phases.metal_table.energy(t_c) - e_gas) + extra_vapor * (phases.vapor_table.energy(t_c) - e_gas);
-    *e = *e - net_per_volume + bounding;
+    let (removed, added) = transfer;
+    let read_as_bounding = if removed != 0.0 || added != 0.0 {
+        let e_gas = phases.gas_table.energy(t_c);
+        -removed * (phases.metal_table.energy(t_c) - e_gas) + added * (phases.vapor_table.energy(t_c) - e_gas)
+    } else {
+        0.0
+    };
+    *e = *e - net_per_volume + bounding + read_as_bounding;
     *t = phases.temperature(c, *e, t_c);
-    bounding
 }
 
 /// The mass transfer in the energy advection: the cell update read the transfer's fraction
@@ -552,8 +558,7 @@ fn update_cell(phases: &Phases, c: usize, net_per_volume: f64, extra_metal: f64,
 /// the vapour arrives with their own enthalpies. `transfer` = (cell, metal fraction
 /// removed, vapour fraction added, vapour enthalpy per volume J/m³), `start` the cells'
 /// temperatures before the update (K). Returns the enthalpy the evaporated metal had
-/// beyond that of the vapour formed, J, and what the cell updates had read as bounding, J
-/// (to be taken from their bounding sum).
+/// beyond that of the vapour formed, J.
 fn apply_transfer(
     phases: &Phases,
     transfer: &[(usize, f64, f64, f64)],
@@ -561,9 +566,8 @@ fn apply_transfer(
     vol: f64,
     temperature: &mut [f64],
     enthalpy: &mut [f64],
-) -> (f64, f64) {
+) -> f64 {
     let mut evaporation = 0.0;
-    let mut read_as_bounding_total = 0.0;
     for (&(c, removed, added, e_vapor), &t_c) in transfer.iter().zip(start) {
         let e_gas = phases.gas_table.energy(t_c);
         let e_metal = phases.metal_table.energy(t_c);
@@ -572,9 +576,8 @@ fn apply_transfer(
         enthalpy[c] += actual - read_as_bounding;
         temperature[c] = phases.temperature(c, enthalpy[c], temperature[c]);
         evaporation += (removed * e_metal - added * e_vapor) * vol;
-        read_as_bounding_total += read_as_bounding * vol;
     }
-    (evaporation, read_as_bounding_total)
+    evaporation
 }
 
 /// What the energy advection ([`ThermalSolver::advect`]) moved across the budget's lines, J
@@ -644,7 +647,17 @@ struct SubCycleScratch {
     /// new enthalpy J/m³ and temperature K), reused.
     leaving_values: Vec<[Leaving; 3]>,
     energies: Vec<f64>,
-    updated: Vec<(f64, f64, f64)>,
+    updated: Vec<(f64, f64)>,
+}
+
+/// Buffers of [`ThermalSolver::bounding_enthalpies`] (empty until the first advection).
+#[derive(Default)]
+struct BoundingScratch {
+    /// The metal fraction each cell's transfer removes and the vapour fraction it adds in
+    /// the step (zero elsewhere; reset after each advection).
+    transfer: [Vec<f64>; 2],
+    /// The enthalpy the bounding gives each cell over the step, J/m³.
+    energy: Vec<f64>,
 }
 
 /// Scratch space and solver of the energy equation (allocated once).
@@ -671,6 +684,7 @@ pub struct ThermalSolver {
     vapor_formed: Option<[Vec<f64>; 2]>,
     /// The sub-cycled advection's buffers, reused every step.
     sub_cycle: SubCycleScratch,
+    bounding: BoundingScratch,
     /// Sub-cycle every cell above Courant 1, not only the fast ones (the scheme before
     /// local sub-cycles; tests compare the two).
     pub(crate) whole_domain_sub_cycles: bool,
@@ -724,6 +738,7 @@ impl ThermalSolver {
             energy_flux: None,
             vapor_formed: None,
             sub_cycle: SubCycleScratch::default(),
+            bounding: BoundingScratch::default(),
             whole_domain_sub_cycles: false,
             leaving_energy: None,
             fixed,
@@ -783,10 +798,14 @@ impl ThermalSolver {
     ///
     /// so energy moves with the phase that carries it (a cell's gas does not receive the
     /// metal's enthalpy when the interface passes) and a uniform temperature stays uniform.
-    /// Where the VOF step's bounding changed a fraction beyond what its face volumes moved
-    /// (α^{n+1} ≠ α^n − Σ±ΔV/V, from `step.before` = (metal, vapour) at the step start), that
-    /// volume is given its phase's enthalpy at the cell's temperature in place of gas, so the
-    /// bounding changes mass (as the mass errors report) but never the temperature.
+    /// Where the VOF step's bounding changed a fraction beyond what its face volumes and the
+    /// transfer moved (α^{n+1} ≠ α^n − Σ±ΔV/V, from `step.before` = (metal, vapour) at the
+    /// step start: isoAdvector's last-resort clip and its hand-back to the interface cells,
+    /// MULES's bound restoration), the phase volume it took from a cell leaves with that
+    /// cell's enthalpy, and the volume it gave a cell comes with the mean enthalpy of what
+    /// it took, phase by phase (gas too, which fills or yields the difference); so the
+    /// bounding moves enthalpy with the volume it moves and conserves energy wherever it
+    /// conserves volume ([`ThermalSolver::bounding_enthalpies`]).
     /// Open (outflow) faces let ambient gas in at `step.inflow_temperature` (K) and whatever
     /// leaves out. `phases` holds the fractions after the advection. Needs a step Courant
     /// number of at most 1.
@@ -814,22 +833,107 @@ impl ThermalSolver {
             let g = &g;
             fast = (0..g.n[2]).flat_map(|k| (0..g.n[1]).flat_map(move |j| g.row(j, k))).collect();
         }
+        let bounding = self.bounding_enthalpies(phases, step, temperature);
         let subs = courant.ceil().max(1.0) as usize;
-        if subs == 1 {
-            return self.advect_once(phases, step, temperature, enthalpy);
+        let (out_of_domain, evaporation) = if subs == 1 {
+            self.advect_once(phases, step, temperature, enthalpy)
+        } else {
+            self.advect_sub_cycled(phases, step, subs, &fast, temperature, enthalpy)
+        };
+        for &(c, ..) in step.transfer {
+            self.bounding.transfer[0][c] = 0.0;
+            self.bounding.transfer[1][c] = 0.0;
         }
-        self.advect_sub_cycled(phases, step, subs, &fast, temperature, enthalpy)
+        AdvectedEnergy { out_of_domain, evaporation, bounding }
+    }
+
+    /// The enthalpy the bounding gives each cell over the step (`self.bounding.energy`,
+    /// J/m³), and sets the transfer's fractions (`self.bounding.transfer`). The bounding's
+    /// change of phase p in cell c is δ_p = α_p^{n+1} − (α_p^n − Σ±ΔV_p/V) less the transfer's
+    /// (δ_gas = −δ_metal − δ_vapour). A phase it took leaves at the cell's enthalpy e_p(T_c);
+    /// a phase it gave comes at the mean ē_p = Σ_{δ<0} |δ_p| e_p(T_c) / Σ_{δ<0} |δ_p| of what it
+    /// took anywhere (its own e_p(T_c) where it took none). Σ_c δ_p = 0 (isoAdvector's clip
+    /// is handed back) makes the total zero; returns it, J (local: what the volume the
+    /// bounding did not conserve brought).
+    fn bounding_enthalpies(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &[f64]) -> f64 {
+        let g = self.grid.clone();
+        let (n, s) = (g.n, g.stride());
+        let vol = g.cell_volume();
+        let scratch = &mut self.bounding;
+        let [metal_removed, vapor_added] = &mut scratch.transfer;
+        for v in [metal_removed, vapor_added, &mut scratch.energy] {
+            v.resize(g.len(), 0.0);
+        }
+        for &(c, removed, added, _) in step.transfer {
+            scratch.transfer[0][c] += removed;
+            scratch.transfer[1][c] += added;
+        }
+        let (face_volumes, before) = (step.face_volumes, step.before);
+        let transfer = &scratch.transfer;
+        let tables = [phases.metal_table, phases.vapor_table, phases.gas_table];
+        let change = |c: usize| -> [f64; 3] {
+            let moved = |dv: &[Vec<f64>; 3]| dv[0][c + s[0]] - dv[0][c] + dv[1][c + s[1]] - dv[1][c] + dv[2][c + s[2]] - dv[2][c];
+            let metal = phases.metal[c] - (before.0[c] - moved(&face_volumes[0]) / vol) + transfer[0][c];
+            let vapor = phases.vapor[c] - (before.1[c] - moved(&face_volumes[1]) / vol) - transfer[1][c];
+            [metal, vapor, -metal - vapor]
+        };
+        // what the bounding took of each phase: Σ |δ| e(T) (J/m³) and Σ |δ|, plane by plane,
+        // summed in the planes' order (the result does not depend on the threads)
+        let taken: Vec<[f64; 6]> = (0..n[2])
+            .into_par_iter()
+            .map(|k| {
+                let mut sums = [0.0; 6];
+                for j in 0..n[1] {
+                    for c in g.row(j, k) {
+                        for (p, d) in change(c).into_iter().enumerate() {
+                            if d < 0.0 {
+                                sums[2 * p] -= d * tables[p].energy(temperature[c]);
+                                sums[2 * p + 1] -= d;
+                            }
+                        }
+                    }
+                }
+                sums
+            })
+            .collect();
+        let mut sums = [0.0; 6];
+        for plane in &taken {
+            for (total, x) in sums.iter_mut().zip(plane) {
+                *total += x;
+            }
+        }
+        let mean = [0, 1, 2].map(|p| (sums[2 * p + 1] > 0.0).then(|| sums[2 * p] / sums[2 * p + 1]));
+        let energy_by_plane = g.par_planes_mut_sum(&mut scratch.energy, |k, plane| {
+            let (p0, mut total) = (g.plane_start(k), 0.0);
+            for j in 0..n[1] {
+                for c in g.row(j, k) {
+                    let mut e = 0.0;
+                    for (p, d) in change(c).into_iter().enumerate() {
+                        if d < 0.0 {
+                            e += d * tables[p].energy(temperature[c]);
+                        } else if d > 0.0 {
+                            e += d * mean[p].unwrap_or_else(|| tables[p].energy(temperature[c]));
+                        }
+                    }
+                    plane[c - p0] = e;
+                    total += e;
+                }
+            }
+            total
+        });
+        energy_by_plane * vol
     }
 
     /// One transport of [`ThermalSolver::advect`] at a step Courant number of at most 1.
-    fn advect_once(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &mut [f64], enthalpy: &mut [f64]) -> AdvectedEnergy {
+    /// Returns the energy out through open faces and the evaporation's, J (local).
+    fn advect_once(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &mut [f64], enthalpy: &mut [f64]) -> (f64, f64) {
         let g = self.grid.clone();
         self.leaving_and_face_energies(phases, step, temperature);
         let energy_flux = self.energy_flux.as_ref().expect("set by leaving_and_face_energies");
         // energy out through the non-periodic boundary faces (only open ones carry flux)
         let out_of_domain = crate::vof::boundary_outflow(&g, energy_flux);
-        let (evaporation, bounding) = self.update_cells(phases, step, None, temperature, enthalpy);
-        AdvectedEnergy { out_of_domain, evaporation, bounding }
+        let evaporation = self.update_cells(phases, step, None, temperature, enthalpy);
+        (out_of_domain, evaporation)
     }
 
     /// [`ThermalSolver::advect`] above Courant 1, with local sub-cycles. `fast` lists the
@@ -862,7 +966,7 @@ impl ThermalSolver {
         fast: &[usize],
         temperature: &mut [f64],
         enthalpy: &mut [f64],
-    ) -> AdvectedEnergy {
+    ) -> (f64, f64) {
         let g = self.grid.clone();
         let (n, s) = (g.n, g.stride());
         let vol = g.cell_volume();
@@ -934,7 +1038,7 @@ impl ThermalSolver {
         let tables = [phases.metal_table, phases.vapor_table, phases.gas_table];
         let scale = 1.0 / subs as f64;
         let mut evaporation = 0.0;
-        let mut bounding = 0.0;
+        let (bounding, transfer_fractions) = (&self.bounding.energy, &self.bounding.transfer);
         for m in 0..subs {
             let (w0, w1) = (m as f64 / subs as f64, (m + 1) as f64 / subs as f64);
             for &c in fast {
@@ -1007,28 +1111,22 @@ impl ThermalSolver {
                 .map(|&c| {
                     let ijk = g.position(c);
                     let mut net = 0.0;
-                    let (mut moved_metal, mut moved_vapor) = (0.0, 0.0);
                     for a in 0..3 {
                         let hi = canonical(a, c, ijk);
                         net += face_energy_ro[a][hi] - face_energy_ro[a][c];
-                        moved_metal += step.face_volumes[0][a][c + s[a]] * scale - step.face_volumes[0][a][c] * scale;
-                        moved_vapor += step.face_volumes[1][a][c + s[a]] * scale - step.face_volumes[1][a][c] * scale;
                     }
-                    let extra_metal = m1[c] - (m0[c] - moved_metal / vol);
-                    let extra_vapor = v1[c] - (v0[c] - moved_vapor / vol);
+                    // 1/subs of the step's bounding and transfer
+                    let transfer = (transfer_fractions[0][c] * scale, transfer_fractions[1][c] * scale);
                     let (mut e, mut t) = (enthalpy_ro[c], temperature_ro[c]);
-                    let b = update_cell(&sub, c, net / vol, extra_metal, extra_vapor, &mut e, &mut t);
-                    (e, t, b)
+                    update_cell(&sub, c, net / vol, bounding[c] * scale, transfer, &mut e, &mut t);
+                    (e, t)
                 })
                 .collect_into_vec(updated);
-            for (&c, &(e, t, b)) in fast.iter().zip(updated.iter()) {
+            for (&c, &(e, t)) in fast.iter().zip(updated.iter()) {
                 enthalpy[c] = e;
                 temperature[c] = t;
-                bounding += b * vol;
             }
-            let (evaporated, read_as_bounding) = apply_transfer(&sub, &fast_transfer, &start, vol, temperature, enthalpy);
-            evaporation += evaporated;
-            bounding -= read_as_bounding;
+            evaporation += apply_transfer(&sub, &fast_transfer, &start, vol, temperature, enthalpy);
         }
         for p in 0..2 {
             for &(c, ..) in &fast_transfer {
@@ -1042,9 +1140,9 @@ impl ThermalSolver {
         }
         let out_of_domain = crate::vof::boundary_outflow(&g, energy_flux);
         // (3) the slow cells, once
-        let (evaporated, bounded) = self.update_cells(phases, step, Some(is_fast.as_slice()), temperature, enthalpy);
+        evaporation += self.update_cells(phases, step, Some(is_fast.as_slice()), temperature, enthalpy);
         self.sub_cycle = scratch;
-        AdvectedEnergy { out_of_domain, evaporation: evaporation + evaporated, bounding: bounding + bounded }
+        (out_of_domain, evaporation)
     }
 
     /// Steps (1) and (2) of [`ThermalSolver::advect`] over the whole step: the enthalpy each
@@ -1157,7 +1255,7 @@ impl ThermalSolver {
     }
 
     /// Step (3) of [`ThermalSolver::advect`]: each cell's enthalpy less the net energy of
-    /// its faces (`energy_flux`) and with the bounding's share of the fraction changes, and
+    /// its faces (`energy_flux`) and with the bounding's enthalpy (`self.bounding`), and
     /// its temperature; then the mass transfer's enthalpies. Cells marked in `skip` are
     /// left out (they were carried in sub-steps). Returns the enthalpy the evaporated
     /// metal had beyond that of the vapour formed, J (local), and clears `vapor_formed`.
@@ -1168,11 +1266,11 @@ impl ThermalSolver {
         skip: Option<&[bool]>,
         temperature: &mut [f64],
         enthalpy: &mut [f64],
-    ) -> (f64, f64) {
+    ) -> f64 {
         let g = self.grid.clone();
         let (n, s) = (g.n, g.stride());
         let vol = g.cell_volume();
-        let (face_volumes, before) = (step.face_volumes, step.before);
+        let (bounding, transfer_fractions) = (&self.bounding.energy, &self.bounding.transfer);
         let transfer: Vec<(usize, f64, f64, f64)> = match skip {
             Some(skip) => step.transfer.iter().filter(|t| !skip[t.0]).copied().collect(),
             None => step.transfer.to_vec(),
@@ -1181,36 +1279,22 @@ impl ThermalSolver {
         let transfer_start: Vec<f64> = transfer.iter().map(|&(c, ..)| temperature[c]).collect();
         let (e_ptr, t_ptr) = (SharedMut(enthalpy.as_mut_ptr()), SharedMut(temperature.as_mut_ptr()));
         let ef = self.energy_flux.as_ref().expect("set by leaving_and_face_energies");
-        // the bounding's enthalpy of each plane, J/m³ (summed in the planes' order below, so
-        // the total does not depend on the threads)
-        let bounding_by_plane: Vec<f64> = (0..n[2])
-            .into_par_iter()
-            .map(|k| {
-                let mut bounding = 0.0;
-                for j in 0..n[1] {
-                    for c in g.row(j, k) {
-                        if skip.is_some_and(|skip| skip[c]) {
-                            continue;
-                        }
-                        let net = ef[0][c + s[0]] - ef[0][c] + ef[1][c + s[1]] - ef[1][c] + ef[2][c + s[2]] - ef[2][c];
-                        // the bounding's share of the fraction changes
-                        let moved =
-                            |dv: &[Vec<f64>; 3]| dv[0][c + s[0]] - dv[0][c] + dv[1][c + s[1]] - dv[1][c] + dv[2][c + s[2]] - dv[2][c];
-                        let extra_metal = phases.metal[c] - (before.0[c] - moved(&face_volumes[0]) / vol);
-                        let extra_vapor = phases.vapor[c] - (before.1[c] - moved(&face_volumes[1]) / vol);
-                        if net != 0.0 || extra_metal != 0.0 || extra_vapor != 0.0 {
-                            // SAFETY: plane k is written by this task only.
-                            bounding += unsafe {
-                                update_cell(phases, c, net / vol, extra_metal, extra_vapor, &mut *e_ptr.at(c), &mut *t_ptr.at(c))
-                            };
-                        }
+        (0..n[2]).into_par_iter().for_each(|k| {
+            for j in 0..n[1] {
+                for c in g.row(j, k) {
+                    if skip.is_some_and(|skip| skip[c]) {
+                        continue;
+                    }
+                    let net = ef[0][c + s[0]] - ef[0][c] + ef[1][c + s[1]] - ef[1][c] + ef[2][c + s[2]] - ef[2][c];
+                    let transfer = (transfer_fractions[0][c], transfer_fractions[1][c]);
+                    if net != 0.0 || bounding[c] != 0.0 || transfer != (0.0, 0.0) {
+                        // SAFETY: plane k is written by this task only.
+                        unsafe { update_cell(phases, c, net / vol, bounding[c], transfer, &mut *e_ptr.at(c), &mut *t_ptr.at(c)) };
                     }
                 }
-                bounding
-            })
-            .collect();
-        let (evaporation, read_as_bounding) = apply_transfer(phases, &transfer, &transfer_start, vol, temperature, enthalpy);
-        let bounding = bounding_by_plane.iter().sum::<f64>() * vol - read_as_bounding;
+            }
+        });
+        let evaporation = apply_transfer(phases, &transfer, &transfer_start, vol, temperature, enthalpy);
         if let Some(f) = self.vapor_formed.as_mut() {
             for &(c, ..) in step.transfer {
                 f[0][c] = 0.0;
@@ -1218,7 +1302,7 @@ impl ThermalSolver {
             }
         }
         g.fill_zero_gradient_halos(temperature);
-        (evaporation, bounding)
+        evaporation
     }
 
     /// Sets the enthalpy field consistent with a temperature field.
@@ -1887,17 +1971,21 @@ mod tests {
         }
     }
 
-    /// The bounding's enthalpy is counted, and only it: on a periodic line of three cells of
-    /// half metal at 2000 K, cell 0 ends the step with 0.1 more metal than its face volumes
-    /// brought (as a clip would leave it), and cell 1 evaporates 0.05 of metal into 0.02 of
-    /// vapour (the transfer, not bounding). At rest and in two sub-cycles of a Courant 2 flow
-    /// around the line the advection reports 0.1 V (e_metal − e_gas)(2000 K) as bounding,
-    /// the transfer's enthalpy as evaporation (at rest), and cell 0's enthalpy gains the
-    /// bounding's.
+    /// The bounding's enthalpy, on a periodic line of three cells of half metal at 2000 K
+    /// where cell 1 evaporates 0.05 of metal into 0.02 of vapour (the transfer, not
+    /// bounding) and cell 0 ends the step with 0.1 more metal than its face volumes brought:
+    /// - unbalanced (nothing taken elsewhere, as a clip without its hand-back), at rest and
+    ///   in two sub-cycles of a Courant 2 flow around the line: the metal comes at cell 0's
+    ///   own enthalpy, the advection reports 0.1 V (e_metal − e_gas)(2000 K) as bounding,
+    ///   cell 0 gains it and keeps its temperature, and the transfer is counted as
+    ///   evaporation (at rest);
+    /// - balanced (cell 2, at 2500 K, ends with 0.1 less, as a hand-back would), at rest:
+    ///   the metal moves with cell 2's enthalpy and the gas the other way with cell 0's, the
+    ///   bounding gives nothing in all, and cell 0 gains 0.1 (e_metal(2500 K) − e_gas(2000 K)).
     #[test]
-    fn the_bounding_enthalpy_is_counted_apart_from_the_transfer() {
+    fn the_bounding_moves_enthalpy_with_the_volume_it_moves() {
         use crate::materials::{argon, ti6al4v, ti6al4v_vapor};
-        let (h, dt, t0) = (10e-6, 1e-9, 2000.0);
+        let (h, dt, t0, t2) = (10e-6, 1e-9, 2000.0, 2500.0);
         let g = Grid::new([3, 1, 1], h, [0.0; 3], [true, true, true], 2);
         let vol = g.cell_volume();
         let tmax = crate::case::TABLE_T_MAX;
@@ -1923,7 +2011,7 @@ mod tests {
         };
         let cells: Vec<usize> = (0..3).map(|i| g.idx(i, 0, 0)).collect();
         let e_vapor_formed = vapor_t.energy(3500.0);
-        for courant in [0.0, 2.0] {
+        for (courant, balanced) in [(0.0, false), (2.0, false), (0.0, true)] {
             let before_metal = {
                 let mut m = g.zeros();
                 cells.iter().for_each(|&c| m[c] = 0.5);
@@ -1932,6 +2020,9 @@ mod tests {
             let before_vapor = g.zeros();
             let (mut after_metal, mut after_vapor) = (before_metal.clone(), before_vapor.clone());
             after_metal[cells[0]] += 0.1; // the bounding
+            if balanced {
+                after_metal[cells[2]] -= 0.1;
+            }
             after_metal[cells[1]] -= 0.05; // the transfer
             after_vapor[cells[1]] += 0.02;
             let gas: Vec<f64> = after_metal.iter().zip(&after_vapor).map(|(m, v)| 1.0 - m - v).collect();
@@ -1958,6 +2049,9 @@ mod tests {
             let mut solver = ThermalSolver::new(&g, params.clone());
             let mut temperature = g.zeros();
             cells.iter().for_each(|&c| temperature[c] = t0);
+            if balanced {
+                temperature[cells[2]] = t2;
+            }
             let mut enthalpy = g.zeros();
             solver.enthalpy_from_temperature(&start, &temperature, &mut enthalpy);
             let e0 = enthalpy.clone();
@@ -1972,29 +2066,49 @@ mod tests {
                 inflow_temperature: 300.0,
             };
             let moved = solver.advect(&phases, &step, &mut temperature, &mut enthalpy);
-            let expected = 0.1 * vol * (metal_t.energy(t0) - gas_t.energy(t0));
-            assert!(
-                ((moved.bounding - expected) / expected).abs() < 1e-12,
-                "Courant {courant}: bounding {:e} J, expected {expected:e} J",
-                moved.bounding
-            );
+            let what = format!("Courant {courant}, balanced {balanced}");
+            assert_eq!(moved.out_of_domain, 0.0);
+            let gained = [0, 2].map(|i| (enthalpy[cells[i]] - e0[cells[i]]) * vol);
+            if balanced {
+                let expected = 0.1 * vol * (metal_t.energy(t2) - gas_t.energy(t0));
+                let scale = 0.1 * vol * metal_t.energy(t2);
+                assert!(moved.bounding.abs() < 1e-12 * scale, "{what}: bounding {:e} J", moved.bounding);
+                assert!(
+                    ((gained[0] - expected) / expected).abs() < 1e-9,
+                    "{what}: cell 0 gained {:e} J, expected {expected:e} J",
+                    gained[0]
+                );
+                assert!(
+                    ((gained[1] + expected) / expected).abs() < 1e-9,
+                    "{what}: cell 2 gained {:e} J, expected {:e} J",
+                    gained[1],
+                    -expected
+                );
+                assert!(
+                    temperature[cells[0]] > t0 + 1.0,
+                    "{what}: cell 0 at {} K after taking cell 2's hotter metal",
+                    temperature[cells[0]]
+                );
+            } else {
+                let expected = 0.1 * vol * (metal_t.energy(t0) - gas_t.energy(t0));
+                assert!(
+                    ((moved.bounding - expected) / expected).abs() < 1e-12,
+                    "{what}: bounding {:e} J, expected {expected:e} J",
+                    moved.bounding
+                );
+                assert!(
+                    ((gained[0] - expected) / expected).abs() < 1e-9,
+                    "{what}: cell 0 gained {:e} J, expected {expected:e} J",
+                    gained[0]
+                );
+                assert!((temperature[cells[0]] - t0).abs() < 1e-6, "{what}: the bounding moved cell 0 to {} K", temperature[cells[0]]);
+            }
             if courant == 0.0 {
                 // (sub-cycled, the second half of the transfer leaves cell 1 at the
                 // temperature the first half's hotter vapour gave it)
                 let evaporated = (0.05 * metal_t.energy(t0) - 0.02 * e_vapor_formed) * vol;
-                assert!(((moved.evaporation - evaporated) / evaporated).abs() < 1e-12, "{:?}", moved);
+                assert!(((moved.evaporation - evaporated) / evaporated).abs() < 1e-12, "{what}: {moved:?}");
             }
-            assert_eq!(moved.out_of_domain, 0.0);
-            let gained = (enthalpy[cells[0]] - e0[cells[0]]) * vol;
-            assert!(
-                ((gained - expected) / expected).abs() < 1e-9,
-                "Courant {courant}: cell 0 gained {gained:e} J, expected {expected:e} J"
-            );
-            assert!(
-                (temperature[cells[0]] - t0).abs() < 1e-6,
-                "Courant {courant}: the bounding moved cell 0 to {} K",
-                temperature[cells[0]]
-            );
         }
     }
 
