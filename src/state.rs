@@ -39,12 +39,14 @@ pub struct EnergyBudget {
     /// Enthalpy the evaporated metal had beyond that of the vapour it formed (Eq. 4 in the
     /// enthalpy form; the latent heat L_v is the evaporative cooling in `surface_loss`), J.
     pub evaporation: f64,
-    /// Enthalpy the VOF bounding gave in the energy advection (part of `stored`, J): where a
-    /// step's fractions differ from what its face volumes and the mass transfer moved
-    /// (isoAdvector's last-resort clip, MULES's bound restoration), the difference holds its
-    /// phase's enthalpy at the cell's temperature. Not a physical source, so it is not in
-    /// the balance: it is part of the energy error, and is kept to show how much. Counted
-    /// from t = 0 (from the resume, when a checkpoint written before it was kept is resumed).
+    /// Enthalpy the VOF bounding's fraction changes brought in the energy advection (part of
+    /// `stored`, J): where a step's fractions differ from what its face volumes and the mass
+    /// transfer moved (isoAdvector's last-resort clip and hand-back, MULES's bound
+    /// restoration), the enthalpy moves with the volume, so this is what the volume the
+    /// bounding made or destroyed held (zero where it conserves volume). Not a physical
+    /// source, so it is not in the balance: it is part of the energy error, and is kept to
+    /// show how much. Counted from t = 0 (from the resume, when a checkpoint written before
+    /// it was kept is resumed).
     pub bounding: f64,
 }
 

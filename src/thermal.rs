@@ -588,11 +588,10 @@ pub struct AdvectedEnergy {
     pub out_of_domain: f64,
     /// Enthalpy the evaporated metal had beyond that of the vapour formed (Eq. 4), J.
     pub evaporation: f64,
-    /// Enthalpy the VOF bounding gave: where a step's fractions differ from what its face
-    /// volumes and the mass transfer moved (isoAdvector's last-resort clip and its
-    /// hand-back, MULES's bound restoration), the difference holds its phase's enthalpy at
-    /// the cell's temperature in place of gas's. Not conserved and not a physical source:
-    /// it shows in the energy error, J.
+    /// Enthalpy the VOF bounding's fraction changes brought in all
+    /// ([`ThermalSolver::bounding_enthalpies`]), J: zero where the bounding conserves volume
+    /// (its enthalpy moves with the volume); what the volume it made or destroyed held.
+    /// Not a physical source: it shows in the energy error.
     pub bounding: f64,
 }
 
@@ -815,9 +814,9 @@ impl ThermalSolver {
     /// with its enthalpy at the cell's temperature and the vapour brings its own (Eq. 4);
     /// the gas they displace or let in moved with the face fluxes, whose divergence carries
     /// the transfer. Returns the energy out through open faces, the enthalpy the
-    /// evaporated metal had beyond that of the vapour formed, and the enthalpy the bounding
-    /// gave (its fraction changes at each cell's temperature: not conserved, and not a
-    /// physical source), J (local); [`AdvectedEnergy`].
+    /// evaporated metal had beyond that of the vapour formed, and the enthalpy the bounding's
+    /// fraction changes brought in all (zero where it conserves volume), J (local);
+    /// [`AdvectedEnergy`].
     ///
     /// Above a step Courant number of 1 (the vapour of a keyhole with
     /// `time.max_gas_courant` > 1) the cells above Courant 1 are sub-cycled: n = ⌈Co⌉
