@@ -1861,24 +1861,16 @@ mod tests {
         assert_eq!(evaporative_flux(0.0, p0, lv, m, t_lv), 0.0);
     }
 
-    /// A metal mist flowing through a chain of 40 cells, each cell's mist and all it receives
-    /// leaving within the step (the flow-through rule), with argon flowing back: every cell
-    /// loses exactly the enthalpy its own mist held at its temperature, and the result is the
-    /// same whether the flow runs with or against the memory order (a chain longer than the
-    /// sweeps once allowed, against the order, let stale upstream values through).
-    #[test]
-    fn a_mist_flowing_through_a_long_chain_takes_its_own_enthalpy_either_way() {
+    /// The Ti-6Al-4V, argon and vapour tables, and solver settings without surface losses, of
+    /// the advection tests.
+    fn advection_test_setup() -> ([ThermalTable; 3], ThermalParams) {
         use crate::materials::{argon, ti6al4v, ti6al4v_vapor};
-        let n = 40;
-        let (h, dt) = (10e-6, 1e-9);
-        let g = Grid::new([n, 1, 1], h, [0.0; 3], [false, true, true], 2);
-        let vol = g.cell_volume();
         let tmax = crate::case::TABLE_T_MAX;
-        let (metal_t, gas_t, vapor_t) = (
+        let tables = [
             ThermalTable::new(&ti6al4v(), true, tmax),
             ThermalTable::new(&argon(), false, tmax),
             ThermalTable::new(&ti6al4v_vapor(), false, tmax),
-        );
+        ];
         let params = ThermalParams {
             linear_tolerance: 1e-10,
             tolerance_from_first_step: false,
@@ -1894,6 +1886,21 @@ mod tests {
             evaporative_cooling: None,
             face_temperature: [None; 6],
         };
+        (tables, params)
+    }
+
+    /// A metal mist flowing through a chain of 40 cells, each cell's mist and all it receives
+    /// leaving within the step (the flow-through rule), with argon flowing back: every cell
+    /// loses exactly the enthalpy its own mist held at its temperature, and the result is the
+    /// same whether the flow runs with or against the memory order (a chain longer than the
+    /// sweeps once allowed, against the order, let stale upstream values through).
+    #[test]
+    fn a_mist_flowing_through_a_long_chain_takes_its_own_enthalpy_either_way() {
+        let n = 40;
+        let (h, dt) = (10e-6, 1e-9);
+        let g = Grid::new([n, 1, 1], h, [0.0; 3], [false, true, true], 2);
+        let vol = g.cell_volume();
+        let ([metal_t, gas_t, vapor_t], params) = advection_test_setup();
         // cell of the q-th place along the flow, and the face (low face of a cell) between
         // places q and q + 1 with the sign of +axis along the flow
         let run = |forward: bool, mist: f64| -> (Vec<f64>, Vec<f64>) {
@@ -1983,31 +1990,10 @@ mod tests {
     ///   bounding gives nothing in all, and cell 0 gains 0.1 (e_metal(2500 K) − e_gas(2000 K)).
     #[test]
     fn the_bounding_moves_enthalpy_with_the_volume_it_moves() {
-        use crate::materials::{argon, ti6al4v, ti6al4v_vapor};
         let (h, dt, t0, t2) = (10e-6, 1e-9, 2000.0, 2500.0);
         let g = Grid::new([3, 1, 1], h, [0.0; 3], [true, true, true], 2);
         let vol = g.cell_volume();
-        let tmax = crate::case::TABLE_T_MAX;
-        let (metal_t, gas_t, vapor_t) = (
-            ThermalTable::new(&ti6al4v(), true, tmax),
-            ThermalTable::new(&argon(), false, tmax),
-            ThermalTable::new(&ti6al4v_vapor(), false, tmax),
-        );
-        let params = ThermalParams {
-            linear_tolerance: 1e-10,
-            tolerance_from_first_step: false,
-            linear_max_iterations: 100,
-            enthalpy_tolerance: 1e-6,
-            surface_tolerance: 0.1,
-            max_iterations: 10,
-            convection: false,
-            radiation: false,
-            convection_coefficient: 0.0,
-            emissivity: 0.0,
-            reference_temperature: 300.0,
-            evaporative_cooling: None,
-            face_temperature: [None; 6],
-        };
+        let ([metal_t, gas_t, vapor_t], params) = advection_test_setup();
         let cells: Vec<usize> = (0..3).map(|i| g.idx(i, 0, 0)).collect();
         let e_vapor_formed = vapor_t.energy(3500.0);
         for (courant, balanced) in [(0.0, false), (2.0, false), (0.0, true)] {
