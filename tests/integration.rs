@@ -1111,6 +1111,7 @@ fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
         "field.velocity.z",
         "field.pressure",
         "budget",
+        "budget.bounding",
         "volumes",
         "thermal.t_prev2",
         "evaporation.rates",
