@@ -1115,9 +1115,9 @@ impl ThermalSolver {
                         net += face_energy_ro[a][hi] - face_energy_ro[a][c];
                     }
                     // 1/subs of the step's bounding and transfer
-                    let transfer = (transfer_fractions[0][c] * scale, transfer_fractions[1][c] * scale);
+                    let fractions = (transfer_fractions[0][c] * scale, transfer_fractions[1][c] * scale);
                     let (mut e, mut t) = (enthalpy_ro[c], temperature_ro[c]);
-                    update_cell(&sub, c, net / vol, bounding[c] * scale, transfer, &mut e, &mut t);
+                    update_cell(&sub, c, net / vol, bounding[c] * scale, fractions, &mut e, &mut t);
                     (e, t)
                 })
                 .collect_into_vec(updated);
@@ -1285,10 +1285,11 @@ impl ThermalSolver {
                         continue;
                     }
                     let net = ef[0][c + s[0]] - ef[0][c] + ef[1][c + s[1]] - ef[1][c] + ef[2][c + s[2]] - ef[2][c];
-                    let transfer = (transfer_fractions[0][c], transfer_fractions[1][c]);
-                    if net != 0.0 || bounding[c] != 0.0 || transfer != (0.0, 0.0) {
+                    // (the transfer list's fractions of this cell, not the list above)
+                    let fractions = (transfer_fractions[0][c], transfer_fractions[1][c]);
+                    if net != 0.0 || bounding[c] != 0.0 || fractions != (0.0, 0.0) {
                         // SAFETY: plane k is written by this task only.
-                        unsafe { update_cell(phases, c, net / vol, bounding[c], transfer, &mut *e_ptr.at(c), &mut *t_ptr.at(c)) };
+                        unsafe { update_cell(phases, c, net / vol, bounding[c], fractions, &mut *e_ptr.at(c), &mut *t_ptr.at(c)) };
                     }
                 }
             }
