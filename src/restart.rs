@@ -187,6 +187,7 @@ impl Simulation {
                 self.flow_times.pressure_iterations,
             ],
         );
+        w.u64s("totals.retry_causes", &t.retry_causes.to_array());
         let th = self.thermal.times;
         let f = &self.flow_times;
         w.f64s("times.parts", &[th.faces, th.cells, th.setup, th.solve, th.update, f.forces, f.predictor, f.projection]);
@@ -287,6 +288,15 @@ impl Simulation {
             linear_solves: t[1],
             enthalpy_iterations: t[2],
             retries: t[3],
+            // a checkpoint written before the causes were counted resumes with them at 0
+            retry_causes: match c.u64s("totals.retry_causes") {
+                Ok(&[energy, pressure, fraction, velocity, temperature]) => {
+                    crate::simulation::RetryCauses::from_array([energy, pressure, fraction, velocity, temperature])
+                }
+                Ok(v) => return Err(CheckpointError::WrongLength { name: "totals.retry_causes".into(), expected: 5, found: v.len() }),
+                Err(CheckpointError::Missing(_)) => crate::simulation::RetryCauses::default(),
+                Err(e) => return Err(e),
+            },
             step_limits: limits,
         };
         let p = c.f64s_of("times.parts", 8)?;

@@ -127,6 +127,10 @@ pub struct RunSummary {
     pub linear_iterations: u64,
     pub enthalpy_iterations: u64,
     pub step_retries: u64,
+    /// The retried steps by what failed: `energy_solve`, `pressure_solve`,
+    /// `volume_fraction`, `velocity`, `temperature` (they add up to `step_retries`, but
+    /// after a resume from a checkpoint written before they were counted).
+    pub step_retry_causes: crate::simulation::RetryCauses,
     /// The steps, counted by what set their size: `max_dt`, the Courant limits of the metal's
     /// cells and of the gas's (`max_courant`, `max_gas_courant`), the capillary limit, a
     /// prescribed flow's Courant limit, the beam's travel, landing on outputs and corners.
@@ -528,6 +532,7 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
             .map(|_| FlowIterations { viscous: sim.flow_times.viscous_iterations, pressure: sim.flow_times.pressure_iterations }),
         enthalpy_iterations: sim.totals.enthalpy_iterations,
         step_retries: sim.totals.retries,
+        step_retry_causes: sim.totals.retry_causes,
         step_limits: sim.totals.step_limits,
         mules_rows: sim.vof.mules_rows(),
         outflow_volume_m3: sim.state.outflow_volume,

@@ -365,8 +365,52 @@ pub struct SolverTotals {
     pub linear_solves: u64,
     pub enthalpy_iterations: u64,
     pub retries: u64,
+    /// The retried steps by what failed (they add up to `retries`, but in a run resumed
+    /// from a checkpoint written before they were counted).
+    pub retry_causes: RetryCauses,
     /// The steps taken, by what set their size.
     pub step_limits: StepLimitCounts,
+}
+
+/// The retried steps, each counted once by what made it fail (`summary.json`
+/// `step_retry_causes`). A failed step is undone and retried at half its size.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RetryCauses {
+    /// The enthalpy iteration of the energy equation did not converge.
+    pub energy_solve: u64,
+    /// The flow's pressure solve did not converge.
+    pub pressure_solve: u64,
+    /// A metal, gas or vapour volume fraction left [−1e-6, 1 + 1e-6] or was not finite.
+    pub volume_fraction: u64,
+    /// A velocity component was not finite.
+    pub velocity: u64,
+    /// A temperature was not finite or not positive.
+    pub temperature: u64,
+}
+
+impl RetryCauses {
+    /// Counts a flow step undone for `e` (one of the retryable failures of `check_state`).
+    fn count(&mut self, e: &SimError) {
+        match e {
+            SimError::PressureNotConverged { .. } => self.pressure_solve += 1,
+            SimError::NonPhysical { quantity, .. } if quantity.ends_with("volume fraction") => self.volume_fraction += 1,
+            SimError::NonPhysical { quantity, .. } if quantity.ends_with("velocity") => self.velocity += 1,
+            SimError::NonPhysical { quantity, .. } => {
+                debug_assert_eq!(*quantity, "temperature", "a check_state quantity without a retry cause");
+                self.temperature += 1
+            }
+            _ => unreachable!("not a retryable failure: {e}"),
+        }
+    }
+
+    /// The counts in a fixed order (the checkpoint's record `totals.retry_causes`).
+    pub fn to_array(self) -> [u64; 5] {
+        [self.energy_solve, self.pressure_solve, self.volume_fraction, self.velocity, self.temperature]
+    }
+
+    pub fn from_array(a: [u64; 5]) -> RetryCauses {
+        RetryCauses { energy_solve: a[0], pressure_solve: a[1], volume_fraction: a[2], velocity: a[3], temperature: a[4] }
+    }
 }
 
 /// Summary of the last step.
@@ -745,6 +789,7 @@ impl Simulation {
                         self.thermal.forget_history();
                         flow_retries += 1;
                         self.totals.retries += 1;
+                        self.totals.retry_causes.count(&e);
                     }
                 }
             } else {
@@ -753,6 +798,7 @@ impl Simulation {
                 self.state.enthalpy.copy_from_slice(&self.e_before);
                 retries += 1;
                 self.totals.retries += 1;
+                self.totals.retry_causes.energy_solve += 1;
                 if retries > 12 {
                     return Err(SimError::NotConverged { time: self.state.time, dt, retries, place: self.energy_failure_place() });
                 }
@@ -832,7 +878,7 @@ impl Simulation {
             self.failing_checks -= 1;
             let s = &self.state;
             return Err(SimError::NonPhysical {
-                quantity: "test failure",
+                quantity: "temperature",
                 value: f64::NAN,
                 i: 0,
                 j: 0,
@@ -1014,6 +1060,29 @@ mod tests {
     /// attempt changes the first guess of the energy solve, so the temperatures agree to
     /// the solver's tolerance and what depends on them to as much.
     #[test]
+    fn each_retried_step_is_counted_by_what_failed() {
+        let bad = |quantity: &'static str| SimError::NonPhysical {
+            quantity,
+            value: f64::NAN,
+            i: 0,
+            j: 0,
+            k: 0,
+            x: 0.0,
+            y: 0.0,
+            z: 0.0,
+            time: 0.0,
+            step: 0,
+        };
+        let mut causes = RetryCauses::default();
+        for quantity in ["metal volume fraction", "gas volume fraction", "vapor volume fraction", "z velocity", "temperature"] {
+            causes.count(&bad(quantity));
+        }
+        causes.count(&SimError::PressureNotConverged { time: 0.0, step: 0, iterations: 200, initial: 1.0, last: 0.1 });
+        assert_eq!(causes, RetryCauses { energy_solve: 0, pressure_solve: 1, volume_fraction: 3, velocity: 1, temperature: 1 });
+        assert_eq!(RetryCauses::from_array(causes.to_array()), causes);
+    }
+
+    #[test]
     fn a_failed_flow_step_is_undone_and_halved() {
         let text = crate::validate::cases::evaporation_flat_case();
         let new = || Simulation::new(crate::case::load_str(&text, "retry").unwrap());
@@ -1027,6 +1096,7 @@ mod tests {
         let taken = a.advance_with_retries(4e-8).unwrap();
         assert_eq!(taken.dt, 2e-8);
         assert_eq!(a.totals.retries, 1);
+        assert_eq!(a.totals.retry_causes, RetryCauses { temperature: 1, ..RetryCauses::default() });
         b.advance_with_retries(2e-8).unwrap();
         for _ in 0..2 {
             a.advance_with_retries(4e-8).unwrap();

@@ -1121,6 +1121,7 @@ fn a_resumed_run_repeats_the_uninterrupted_one_bit_for_bit() {
         assert!(x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()), "{name} differs");
     }
     assert_eq!(a.u64s("totals").unwrap(), b.u64s("totals").unwrap());
+    assert_eq!(a.u64s("totals.retry_causes").unwrap(), b.u64s("totals.retry_causes").unwrap());
     assert_eq!(a.u64s("evaporation.pair_cells").unwrap(), b.u64s("evaporation.pair_cells").unwrap());
     // the resumed run's summary counts the steps before the checkpoint too
     let steps = |dir: &Path| -> u64 {
