@@ -877,6 +877,7 @@ impl Simulation {
         if self.failing_checks > 0 {
             self.failing_checks -= 1;
             let s = &self.state;
+            // a simulated failure of the temperature check
             return Err(SimError::NonPhysical {
                 quantity: "temperature",
                 value: f64::NAN,
@@ -1054,11 +1055,7 @@ mod tests {
         assert_eq!(c.max_dt + c.prescribed_courant + c.beam_travel, 0, "{c:?}");
     }
 
-    /// A flow step that fails its checks is undone completely and taken again with half
-    /// the step: the result is that of taking the half step directly, with evaporation
-    /// running (its rates of the last step restored too). Not bit for bit: the undone
-    /// attempt changes the first guess of the energy solve, so the temperatures agree to
-    /// the solver's tolerance and what depends on them to as much.
+    /// Each failure of `check_state` that a smaller step may cure counts as its own cause.
     #[test]
     fn each_retried_step_is_counted_by_what_failed() {
         let bad = |quantity: &'static str| SimError::NonPhysical {
@@ -1082,6 +1079,11 @@ mod tests {
         assert_eq!(RetryCauses::from_array(causes.to_array()), causes);
     }
 
+    /// A flow step that fails its checks is undone completely and taken again with half
+    /// the step: the result is that of taking the half step directly, with evaporation
+    /// running (its rates of the last step restored too). Not bit for bit: the undone
+    /// attempt changes the first guess of the energy solve, so the temperatures agree to
+    /// the solver's tolerance and what depends on them to as much.
     #[test]
     fn a_failed_flow_step_is_undone_and_halved() {
         let text = crate::validate::cases::evaporation_flat_case();
