@@ -35,6 +35,12 @@ pub enum SimError {
 pub const FLOW_RETRIES: usize = 6;
 
 impl SimError {
+    /// A failed check of `quantity` in cell (0, 0, 0), for tests.
+    #[cfg(test)]
+    fn test_failure(quantity: &'static str, time: f64, step: u64) -> SimError {
+        SimError::NonPhysical { quantity, value: f64::NAN, i: 0, j: 0, k: 0, x: 0.0, y: 0.0, z: 0.0, time, step }
+    }
+
     /// Whether a smaller step may cure this failure of a flow step.
     pub fn retryable(&self) -> bool {
         matches!(self, SimError::NonPhysical { .. } | SimError::PressureNotConverged { .. })
@@ -876,20 +882,8 @@ impl Simulation {
         #[cfg(test)]
         if self.failing_checks > 0 {
             self.failing_checks -= 1;
-            let s = &self.state;
             // a simulated failure of the temperature check
-            return Err(SimError::NonPhysical {
-                quantity: "temperature",
-                value: f64::NAN,
-                i: 0,
-                j: 0,
-                k: 0,
-                x: 0.0,
-                y: 0.0,
-                z: 0.0,
-                time: s.time,
-                step: s.step,
-            });
+            return Err(SimError::test_failure("temperature", self.state.time, self.state.step));
         }
         if let Some(d) = &self.dem {
             if d.engine.stats.non_finite > 0 {
@@ -1058,21 +1052,9 @@ mod tests {
     /// Each failure of `check_state` that a smaller step may cure counts as its own cause.
     #[test]
     fn each_retried_step_is_counted_by_what_failed() {
-        let bad = |quantity: &'static str| SimError::NonPhysical {
-            quantity,
-            value: f64::NAN,
-            i: 0,
-            j: 0,
-            k: 0,
-            x: 0.0,
-            y: 0.0,
-            z: 0.0,
-            time: 0.0,
-            step: 0,
-        };
         let mut causes = RetryCauses::default();
         for quantity in ["metal volume fraction", "gas volume fraction", "vapor volume fraction", "z velocity", "temperature"] {
-            causes.count(&bad(quantity));
+            causes.count(&SimError::test_failure(quantity, 0.0, 0));
         }
         causes.count(&SimError::PressureNotConverged { time: 0.0, step: 0, iterations: 200, initial: 1.0, last: 0.1 });
         assert_eq!(causes, RetryCauses { energy_solve: 0, pressure_solve: 1, volume_fraction: 3, velocity: 1, temperature: 1 });
