@@ -285,7 +285,36 @@ impl Simulation {
             dt,
             inflow_temperature: t_in,
         };
+        let debug = std::env::var_os("KEYHOLE_DEBUG").is_some();
+        let temperature_before = if debug { s.temperature.clone() } else { Vec::new() };
         let moved = self.thermal.advect(&phases, &step, &mut s.temperature, &mut s.enthalpy);
+        if debug {
+            // the cells the advection left below zero kelvin, with what moved them
+            let g = &self.setup.grid;
+            for k in 0..g.n[2] {
+                for j in 0..g.n[1] {
+                    for (i, c) in g.row(j, k).enumerate() {
+                        if s.temperature[c] > 0.0 {
+                            continue;
+                        }
+                        let transfer = transfer.iter().find(|t| t.0 == c).map(|t| (t.1, t.2));
+                        eprintln!(
+                            "debug: t = {:.6e}: cell ({i}, {j}, {k}) at {:.1} K after the energy advection ({:.1} K before): metal {:.3e} -> {:.3e}, vapour {:.3e} -> {:.3e}, transfer {transfer:?}, bounding's enthalpy {:.3e} J/m3 of {:.3e} J/m3",
+                            s.time,
+                            s.temperature[c],
+                            temperature_before[c],
+                            start.metal[c],
+                            s.metal[c],
+                            start.vapor[c],
+                            s.vapor[c],
+                            self.thermal.bounding_energy(c),
+                            s.enthalpy[c],
+                        );
+                        eprintln!("debug:   {}", self.thermal.describe_transport(&phases, &step, &temperature_before, c, [i, j, k]));
+                    }
+                }
+            }
+        }
         s.budget.advected_out += self.comm.sum(moved.out_of_domain);
         s.budget.evaporation += self.comm.sum(moved.evaporation);
         s.budget.bounding += self.comm.sum(moved.bounding);

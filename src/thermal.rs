@@ -402,6 +402,11 @@ struct Transport<'a> {
     formed: &'a [Vec<f64>; 2],
     /// Temperatures at its start, K.
     temperature: &'a [f64],
+    /// Temperatures at the step's start, K (read on the cells it carries; the same as
+    /// `temperature` over the whole step): what the face volumes take of a phase beyond all
+    /// the cell held and received leaves at this temperature's enthalpy, as the bounding
+    /// gives that volume back.
+    start_temperature: &'a [f64],
     /// Metal, vapour and gas.
     tables: [&'a ThermalTable; 3],
     /// Temperature of the ambient gas that open faces let in, K.
@@ -471,25 +476,38 @@ impl Transport<'_> {
         if out == 0.0 {
             return Leaving::Nothing; // nothing of phase p leaves c: the value is never read
         }
-        let t = self.temperature[c];
-        let own = if p == 1 && formed[0][c] > 0.0 {
-            // what the cell held at its temperature and what formed at the source's
-            let start = before.1[c].max(0.0);
-            (start * tables[1].energy(t) + formed[0][c] * formed[1][c]) / (start + formed[0][c])
-        } else {
-            tables[p].energy(t)
+        let own_at = |t: f64| {
+            if p == 1 && formed[0][c] > 0.0 {
+                // what the cell held at its temperature and what formed at the source's
+                let start = before.1[c].max(0.0);
+                (start * tables[1].energy(t) + formed[0][c] * formed[1][c]) / (start + formed[0][c])
+            } else {
+                tables[p].energy(t)
+            }
         };
+        let (t, t_start) = (self.temperature[c], self.start_temperature[c]);
+        let own = own_at(t);
         let content = held.max(0.0) * self.grid.cell_volume();
-        if out <= content || inflow == 0.0 {
+        if out <= content {
             return Leaving::Own(own);
         }
-        // flow-through: what it held and what passes beyond the inflow leave at its own
-        // enthalpy, the rest with the mean enthalpy of what came in,
-        //   value = [(out − passing) own + passing/inflow Σ_k V_k e_k] / out
+        // flow-through: what it held leaves at its own enthalpy, what passes beyond it up
+        // to the inflow with the mean enthalpy of what came in, and what the face volumes
+        // take beyond both (a cell the bounding clips: α^* < 0) at its enthalpy at the step
+        // start, at which the bounding gives that volume back; in a sub-step of a cell of
+        // little heat capacity (vapour with a trace of metal), taking it at the sub-step's
+        // temperature instead fed each sub-step's error into the next (runaway temperatures),
+        //   value = [content own + phantom own(T_start) + passing/inflow Σ_k V_k e_k] / out
         let passing = (out - content).min(inflow);
+        let phantom = out - content - passing;
         // (each factor at most one: the volumes may be tiny, their products underflow)
+        let split = phantom > 0.0 && t_start != t;
+        let constant = if split { own * (content / out) + own_at(t_start) * (phantom / out) } else { own * (out - passing) / out };
+        if inflow == 0.0 {
+            return Leaving::Own(if split { constant } else { own });
+        }
         let share = passing / out;
-        let mut form = ThroughForm { constant: own * (out - passing) / out, upstream: [(0.0, 0); 6], count: 0 };
+        let mut form = ThroughForm { constant, upstream: [(0.0, 0); 6], count: 0 };
         for (volume, source) in self.inflow_sources(c, ijk, p) {
             match source {
                 Some(up) => {
@@ -636,6 +654,8 @@ struct SubCycleScratch {
     metal_end: Vec<f64>,
     vapor_end: Vec<f64>,
     gas_end: Vec<f64>,
+    /// The fast cells' temperatures at the step's start, K (read on them only).
+    temperature_start: Vec<f64>,
     /// Whether each cell is carried in the sub-steps.
     is_fast: Vec<bool>,
     /// The faces of the fast cells: (axis, face index, position of the face).
@@ -846,15 +866,98 @@ impl ThermalSolver {
         AdvectedEnergy { out_of_domain, evaporation, bounding }
     }
 
+    /// What the last advection's whole-step transport moved through cell `c` (at `ijk`),
+    /// phase by phase, for `KEYHOLE_DEBUG`: the fraction it held, the volumes out and in
+    /// (cell volumes), its own enthalpy e_p(T) at `temperature` (the step start's, K), the
+    /// enthalpy it let the phase out with, and the energies out and in (J/m³); then the
+    /// faces' net energy out (J/m³; a sub-cycled cell's sub-steps carry their own values).
+    pub fn describe_transport(&self, phases: &Phases, step: &PhaseTransport, temperature: &[f64], c: usize, ijk: [usize; 3]) -> String {
+        let g = &self.grid;
+        let (s, vol) = (g.stride(), g.cell_volume());
+        let (Some(leaving), Some(energy_flux), Some(formed)) = (&self.leaving_energy, &self.energy_flux, &self.vapor_formed) else {
+            return "no transport yet".into();
+        };
+        let transport = Transport {
+            grid: g,
+            flux: step.flux,
+            face_volumes: step.face_volumes,
+            scale: 1.0,
+            dt: step.dt,
+            before: step.before,
+            formed,
+            temperature,
+            start_temperature: temperature,
+            tables: [phases.metal_table, phases.vapor_table, phases.gas_table],
+            inflow_temperature: step.inflow_temperature,
+        };
+        let held = [step.before.0[c], step.before.1[c], 1.0 - step.before.0[c] - step.before.1[c]];
+        let mut text = String::new();
+        for (p, name) in ["metal", "vapour", "gas"].into_iter().enumerate() {
+            let (mut out, mut out_energy) = (0.0, 0.0);
+            for a in 0..3 {
+                let (lo, hi) = (transport.phase_volume(p, a, c), transport.phase_volume(p, a, c + s[a]));
+                out += (-lo).max(0.0) + hi.max(0.0);
+                out_energy += ((-lo).max(0.0) + hi.max(0.0)) * leaving[p][c];
+            }
+            let (mut inflow, mut in_energy) = (0.0, 0.0);
+            for (volume, source) in transport.inflow_sources(c, ijk, p) {
+                inflow += volume;
+                in_energy += volume * source.map_or(transport.tables[p].energy(step.inflow_temperature), |up| leaving[p][up]);
+            }
+            text += &format!(
+                "{name}: held {:.3e}, out {:.3e}, in {:.3e}, own {:.3e}, leaves at {:.3e}, energy out {:.3e}, in {:.3e}; ",
+                held[p],
+                out / vol,
+                inflow / vol,
+                transport.tables[p].energy(temperature[c]),
+                leaving[p][c],
+                out_energy / vol,
+                in_energy / vol
+            );
+        }
+        let net = (0..3).map(|a| energy_flux[a][c + s[a]] - energy_flux[a][c]).sum::<f64>() / vol;
+        text + &format!("faces' net out {net:.3e}")
+    }
+
+    /// The enthalpy the bounding gave cell `c` in the last advection, J/m³ (a diagnostic).
+    pub fn bounding_energy(&self, c: usize) -> f64 {
+        self.bounding.energy.get(c).copied().unwrap_or(0.0)
+    }
+
     /// The enthalpy the bounding gives each cell over the step (`self.bounding.energy`,
     /// J/m³), and sets the transfer's fractions (`self.bounding.transfer`). The bounding's
-    /// change of phase p in cell c is δ_p = α_p^{n+1} − (α_p^n − Σ±ΔV_p/V) less the transfer's
-    /// (δ_gas = −δ_metal − δ_vapour). A phase it took leaves at the cell's enthalpy e_p(T_c);
-    /// a phase it gave comes at the mean ē_p = Σ_{δ<0} |δ_p| e_p(T_c) / Σ_{δ<0} |δ_p| of what it
-    /// took anywhere (its own e_p(T_c) where it took none). Σ_c δ_p = 0 (isoAdvector's clip
-    /// is handed back) makes the total zero; returns it, J (local: what the volume the
-    /// bounding did not conserve brought).
+    /// change of phase p in cell c is δ_p = α_p^{n+1} − α_p^* with α_p^* = α_p^n − Σ±ΔV_p/V less
+    /// the transfer's, the fraction the face volumes left (δ_gas = −δ_metal − δ_vapour).
+    ///
+    /// - A **clipped cell**, one whose α^* lies outside [0, 1] for some phase (isoAdvector's
+    ///   last-resort clip, MULES's offending cells), moves every phase at its own enthalpy
+    ///   e_p(T_c): the face volumes carried its phases at that enthalpy, so what the clip
+    ///   undoes goes back at it too, and the cell's enthalpy stays that of its phases at a
+    ///   temperature near T_c. (Given the volume back at a cooler mean instead, an over-drained
+    ///   cell of hot metal traces in the vapour was left with less enthalpy than its phases
+    ///   need at any temperature: negative temperatures and retried steps.)
+    /// - The **other cells** (the hand-back's interface cells, MULES's neighbours that take or
+    ///   give the excess) move a phase they lose at their own enthalpy and one they gain at
+    ///   the mean ē_p = Σ_{δ<0} |δ_p| e_p(T_c) / Σ_{δ<0} |δ_p| of what these cells lost (their
+    ///   own e_p(T_c) where none lost any); then, where clipped cells changed phase p, they
+    ///   share the balance in proportion to |δ_p|, so that in all they bring −Σ_clipped δ_p e_p
+    ///   (what the clipped cells gained or lost) plus the volume not conserved,
+    ///   V_p = Σ_c δ_p, at their mean enthalpy Σ |δ_p| e_p / Σ |δ_p|.
+    ///
+    /// So the bounding conserves energy wherever it conserves volume (Σ_c δ_p = 0:
+    /// isoAdvector's clip is handed back), and returns what the volume it did not conserve
+    /// brought, J (local).
     fn bounding_enthalpies(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &[f64]) -> f64 {
+        /// How far α^* may lie outside [0, 1] by rounding in a cell that is not clipped.
+        const CLIP_TOL: f64 = 1e-12;
+        // the sums, per phase, at 7 p + …
+        const CLIPPED_ENERGY: usize = 0; // Σ_clipped δ e (J/m³)
+        const CLIPPED_CELLS: usize = 1; // clipped cells with δ ≠ 0
+        const LOST_ENERGY: usize = 2; // Σ_other, δ<0 |δ| e
+        const LOST: usize = 3; // Σ_other, δ<0 |δ|
+        const GAINED_ENERGY: usize = 4; // Σ_other, δ>0 δ e
+        const GAINED: usize = 5; // Σ_other, δ>0 δ
+        const CLIPPED_VOLUME: usize = 6; // Σ_clipped δ
         let g = self.grid.clone();
         let (n, s) = (g.n, g.stride());
         let vol = g.cell_volume();
@@ -876,18 +979,34 @@ impl ThermalSolver {
             let vapor = phases.vapor[c] - (before.1[c] - moved(&face_volumes[1]) / vol) - transfer[1][c];
             [metal, vapor, -metal - vapor]
         };
-        // what the bounding took of each phase: Σ |δ| e(T) (J/m³) and Σ |δ|, plane by plane,
-        // summed in the planes' order (the result does not depend on the threads)
-        let taken: Vec<[f64; 6]> = (0..n[2])
+        let clipped = |c: usize, d: &[f64; 3]| {
+            [phases.metal[c] - d[0], phases.vapor[c] - d[1], phases.gas[c] - d[2]].iter().any(|a| !(-CLIP_TOL..=1.0 + CLIP_TOL).contains(a))
+        };
+        // the sums, plane by plane, summed in the planes' order (the result does not
+        // depend on the threads)
+        let by_plane: Vec<[f64; 21]> = (0..n[2])
             .into_par_iter()
             .map(|k| {
-                let mut sums = [0.0; 6];
+                let mut sums = [0.0; 21];
                 for j in 0..n[1] {
                     for c in g.row(j, k) {
-                        for (p, d) in change(c).into_iter().enumerate() {
-                            if d < 0.0 {
-                                sums[2 * p] -= d * tables[p].energy(temperature[c]);
-                                sums[2 * p + 1] -= d;
+                        let d = change(c);
+                        let clip = clipped(c, &d);
+                        for (p, &d) in d.iter().enumerate() {
+                            if d == 0.0 {
+                                continue;
+                            }
+                            let (sum, e) = (&mut sums[7 * p..7 * p + 7], tables[p].energy(temperature[c]));
+                            if clip {
+                                sum[CLIPPED_ENERGY] += d * e;
+                                sum[CLIPPED_CELLS] += 1.0;
+                                sum[CLIPPED_VOLUME] += d;
+                            } else if d < 0.0 {
+                                sum[LOST_ENERGY] -= d * e;
+                                sum[LOST] -= d;
+                            } else {
+                                sum[GAINED_ENERGY] += d * e;
+                                sum[GAINED] += d;
                             }
                         }
                     }
@@ -895,24 +1014,47 @@ impl ThermalSolver {
                 sums
             })
             .collect();
-        let mut sums = [0.0; 6];
-        for plane in &taken {
+        let mut sums = [0.0; 21];
+        for plane in &by_plane {
             for (total, x) in sums.iter_mut().zip(plane) {
                 *total += x;
             }
         }
-        let mean = [0, 1, 2].map(|p| (sums[2 * p + 1] > 0.0).then(|| sums[2 * p] / sums[2 * p + 1]));
+        // per phase: the mean enthalpy at which the other cells gain it (None: their own),
+        // and the balance they share per |δ| (J/m³ per unit of |δ|)
+        let rule = [0, 1, 2].map(|p| {
+            let sum = &sums[7 * p..7 * p + 7];
+            let gain_at = (sum[LOST] > 0.0).then(|| sum[LOST_ENERGY] / sum[LOST]);
+            let moved = sum[LOST] + sum[GAINED];
+            let share = if sum[CLIPPED_CELLS] > 0.0 && moved > 0.0 {
+                let brought = -sum[LOST_ENERGY] + gain_at.map_or(sum[GAINED_ENERGY], |e| sum[GAINED] * e);
+                let not_conserved = sum[CLIPPED_VOLUME] + sum[GAINED] - sum[LOST];
+                let mean = (sum[LOST_ENERGY] + sum[GAINED_ENERGY]) / moved;
+                (-sum[CLIPPED_ENERGY] - brought + not_conserved * mean) / moved
+            } else {
+                0.0
+            };
+            (gain_at, share)
+        });
         let energy_by_plane = g.par_planes_mut_sum(&mut scratch.energy, |k, plane| {
             let (p0, mut total) = (g.plane_start(k), 0.0);
             for j in 0..n[1] {
                 for c in g.row(j, k) {
+                    let d = change(c);
+                    let clip = clipped(c, &d);
                     let mut e = 0.0;
-                    for (p, d) in change(c).into_iter().enumerate() {
-                        if d < 0.0 {
-                            e += d * tables[p].energy(temperature[c]);
-                        } else if d > 0.0 {
-                            e += d * mean[p].unwrap_or_else(|| tables[p].energy(temperature[c]));
+                    for (p, &d) in d.iter().enumerate() {
+                        if d == 0.0 {
+                            continue;
                         }
+                        let ((gain_at, share), own) = (rule[p], tables[p].energy(temperature[c]));
+                        e += if clip {
+                            d * own
+                        } else if d < 0.0 {
+                            d * own - share * d
+                        } else {
+                            d * gain_at.unwrap_or(own) + share * d
+                        };
                     }
                     plane[c - p0] = e;
                     total += e;
@@ -978,6 +1120,7 @@ impl ThermalSolver {
             metal_end: m1,
             vapor_end: v1,
             gas_end: gas,
+            temperature_start,
             is_fast,
             faces,
             face_energy,
@@ -990,8 +1133,10 @@ impl ThermalSolver {
         }
         is_fast.clear();
         is_fast.resize(g.len(), false);
+        temperature_start.resize(g.len(), 0.0);
         for &c in fast {
             is_fast[c] = true;
+            temperature_start[c] = temperature[c];
         }
         // the faces of the fast cells, each once: (axis, face index, position of the face)
         // with a periodic high face under its low twin's index
@@ -1058,6 +1203,7 @@ impl ThermalSolver {
                 before: (m0.as_slice(), v0.as_slice()),
                 formed,
                 temperature,
+                start_temperature: temperature_start,
                 tables,
                 inflow_temperature: step.inflow_temperature,
             };
@@ -1169,6 +1315,7 @@ impl ThermalSolver {
             before: step.before,
             formed,
             temperature,
+            start_temperature: temperature,
             tables,
             inflow_temperature: step.inflow_temperature,
         };
@@ -2096,6 +2243,167 @@ mod tests {
                 assert!(((moved.evaporation - evaporated) / evaporated).abs() < 1e-12, "{what}: {moved:?}");
             }
         }
+    }
+
+    /// A cell over-drained by its face volumes and clipped, on a periodic line of four
+    /// cells in a Courant 0.5 flow along +x: cell 0 holds 0.02 of metal at 6000 K, its face
+    /// volumes carry 0.03 of metal out (α^* = −0.01, clipped to 0), and the hand-back takes
+    /// the 0.01 from cells 2 and 3 (half metal at 2000 K), 0.005 each. The clipped cell gets
+    /// its volume back at its own enthalpy, so it ends as the gas it is, between its own
+    /// 6000 K and the 2000 K gas that flowed in (given it back at the hand-back's cooler
+    /// metal enthalpy, it was left ~100× below its gas's enthalpy: a temperature below zero),
+    /// the hand-back's cells pay for it, and the bounding gives nothing in all.
+    #[test]
+    fn a_clipped_cell_gets_its_volume_back_at_its_own_enthalpy() {
+        let (h, dt, t_hot, t_pool) = (10e-6, 1e-9, 6000.0, 2000.0);
+        let g = Grid::new([4, 1, 1], h, [0.0; 3], [true, true, true], 2);
+        let vol = g.cell_volume();
+        let ([metal_t, gas_t, vapor_t], params) = advection_test_setup();
+        let cells: Vec<usize> = (0..4).map(|i| g.idx(i, 0, 0)).collect();
+        let mut before_metal = g.zeros();
+        let mut temperature = g.zeros();
+        for (i, &c) in cells.iter().enumerate() {
+            before_metal[c] = if i == 0 { 0.02 } else { 0.5 };
+            temperature[c] = if i == 0 { t_hot } else { t_pool };
+        }
+        let before_vapor = g.zeros();
+        let before_gas: Vec<f64> = before_metal.iter().map(|m| 1.0 - m).collect();
+        let mut after_metal = before_metal.clone();
+        after_metal[cells[0]] = 0.0; // 0.02 − 0.03, clipped
+        after_metal[cells[1]] += 0.03;
+        after_metal[cells[2]] -= 0.005; // the hand-back
+        after_metal[cells[3]] -= 0.005;
+        let after_vapor = g.zeros();
+        let gas: Vec<f64> = after_metal.iter().map(|m| 1.0 - m).collect();
+        let flux_x = 0.5 * vol / dt;
+        let mut flux = [g.zeros(), g.zeros(), g.zeros()];
+        for i in 0..=4 {
+            flux[0][g.idx(i, 0, 0)] = flux_x;
+        }
+        // metal crosses only the face between cells 0 and 1 (its periodic twin carries none)
+        let mut metal_faces = [g.zeros(), g.zeros(), g.zeros()];
+        metal_faces[0][g.idx(1, 0, 0)] = 0.03 * vol;
+        let faces = [metal_faces, [g.zeros(), g.zeros(), g.zeros()]];
+        let start = Phases {
+            metal: &before_metal,
+            gas: &before_gas,
+            vapor: &before_vapor,
+            metal_table: &metal_t,
+            gas_table: &gas_t,
+            vapor_table: &vapor_t,
+        };
+        let mut solver = ThermalSolver::new(&g, params);
+        let mut enthalpy = g.zeros();
+        solver.enthalpy_from_temperature(&start, &temperature, &mut enthalpy);
+        let e0 = enthalpy.clone();
+        let phases = Phases { metal: &after_metal, gas: &gas, vapor: &after_vapor, ..start };
+        let step = PhaseTransport {
+            flux: &flux,
+            face_volumes: &faces,
+            before: (&before_metal, &before_vapor),
+            transfer: &[],
+            dt,
+            inflow_temperature: 300.0,
+        };
+        let moved = solver.advect(&phases, &step, &mut temperature, &mut enthalpy);
+        // cell 0: 0.02 of metal and 0.48 of gas left at 6000 K, 0.5 of gas came from cell 3
+        let expected = 0.5 * (gas_t.energy(t_hot) + gas_t.energy(t_pool));
+        let got = enthalpy[cells[0]];
+        assert!(((got - expected) / expected).abs() < 1e-9, "the clipped cell: {got:e} J/m³, expected {expected:e} J/m³");
+        let t0 = temperature[cells[0]];
+        assert!(t0 > t_pool && t0 < t_hot, "the clipped cell at {t0} K");
+        let scale = 0.01 * vol * metal_t.energy(t_hot);
+        assert!(moved.bounding.abs() < 1e-12 * scale, "bounding {:e} J", moved.bounding);
+        let total: f64 = cells.iter().map(|&c| (enthalpy[c] - e0[c]) * vol).sum();
+        assert!(total.abs() < 1e-12 * scale, "the line's enthalpy changed by {total:e} J");
+        // the hand-back's cells paid what the clipped cell's metal held, half each
+        for &c in &cells[2..] {
+            assert!(temperature[c] < t_pool - 1.0 && temperature[c] > 0.0, "cell {c} at {} K", temperature[c]);
+        }
+        let (t2, t3) = (temperature[cells[2]], temperature[cells[3]]);
+        assert!((t2 - t3).abs() < 0.1 * (t_pool - t2), "the hand-back's cells at {t2} and {t3} K");
+    }
+
+    /// The clipped cell of a sub-cycled step: a periodic line of five cells in a Courant 4
+    /// flow along +x (four sub-steps, every cell carried in them), vapour everywhere but
+    /// for metal. Cell 1 is vapour at 8000 K with a trace of metal (1e-9) whose face volumes
+    /// bring 0.0127 of metal in from cell 0 (half metal at 3000 K) and take 0.0214 out to
+    /// cell 2 (half metal at 3000 K): α^* < 0, clipped to 0, and handed back from cells 3
+    /// and 4 (half metal at 8000 K). What the face volumes take beyond all cell 1 held and
+    /// received leaves at its enthalpy at the step start, at which the bounding gives it back,
+    /// so every temperature stays within the 3000–8000 K it started in (cell 1 ends at
+    /// 4386 K) and the line's enthalpy is kept. (Taken at the sub-steps' temperature, that
+    /// volume's enthalpy, against the vapour's small heat capacity, fed each sub-step's error
+    /// into the next: cell 1 ran up to 55 549 K and cell 0 fell to 2975 K.)
+    #[test]
+    fn a_sub_cycled_clipped_cell_stays_within_its_neighbours_temperatures() {
+        let (h, dt, t_hot, t_cool) = (10e-6, 1e-9, 8000.0, 3000.0);
+        let g = Grid::new([5, 1, 1], h, [0.0; 3], [true, true, true], 2);
+        let vol = g.cell_volume();
+        let ([metal_t, gas_t, vapor_t], params) = advection_test_setup();
+        let cells: Vec<usize> = (0..5).map(|i| g.idx(i, 0, 0)).collect();
+        let (mut before_metal, mut temperature) = (g.zeros(), g.zeros());
+        for (i, &c) in cells.iter().enumerate() {
+            before_metal[c] = if i == 1 { 1e-9 } else { 0.5 };
+            temperature[c] = if i == 0 || i == 2 { t_cool } else { t_hot };
+        }
+        let before_vapor: Vec<f64> = before_metal.iter().map(|m| 1.0 - m).collect();
+        let before_gas = g.zeros();
+        let (into_1, out_of_1) = (0.0127, 0.0214);
+        let mut after_metal = before_metal.clone();
+        after_metal[cells[0]] -= into_1;
+        after_metal[cells[1]] = 0.0; // 1e-9 + 0.0127 − 0.0214, clipped
+        after_metal[cells[2]] += out_of_1;
+        let handed_back = out_of_1 - into_1 - 1e-9;
+        after_metal[cells[3]] -= 0.5 * handed_back;
+        after_metal[cells[4]] -= 0.5 * handed_back;
+        let after_vapor: Vec<f64> = after_metal.iter().map(|m| 1.0 - m).collect();
+        let gas = g.zeros();
+        // Courant 4 on every face; the vapour is the rest of each face's volume
+        let flux_x = 4.0 * vol / dt;
+        let (mut flux, mut metal_faces, mut vapor_faces) =
+            ([g.zeros(), g.zeros(), g.zeros()], [g.zeros(), g.zeros(), g.zeros()], [g.zeros(), g.zeros(), g.zeros()]);
+        for i in 0..=5 {
+            let f = g.idx(i, 0, 0);
+            flux[0][f] = flux_x;
+            metal_faces[0][f] = match i {
+                1 => into_1 * vol,
+                2 => out_of_1 * vol,
+                _ => 0.0,
+            };
+            vapor_faces[0][f] = flux_x * dt - metal_faces[0][f];
+        }
+        let faces = [metal_faces, vapor_faces];
+        let start = Phases {
+            metal: &before_metal,
+            gas: &before_gas,
+            vapor: &before_vapor,
+            metal_table: &metal_t,
+            gas_table: &gas_t,
+            vapor_table: &vapor_t,
+        };
+        let mut solver = ThermalSolver::new(&g, params);
+        let mut enthalpy = g.zeros();
+        solver.enthalpy_from_temperature(&start, &temperature, &mut enthalpy);
+        let total_before: f64 = cells.iter().map(|&c| enthalpy[c] * vol).sum();
+        let phases = Phases { metal: &after_metal, gas: &gas, vapor: &after_vapor, ..start };
+        let step = PhaseTransport {
+            flux: &flux,
+            face_volumes: &faces,
+            before: (&before_metal, &before_vapor),
+            transfer: &[],
+            dt,
+            inflow_temperature: 300.0,
+        };
+        let moved = solver.advect(&phases, &step, &mut temperature, &mut enthalpy);
+        for (i, &c) in cells.iter().enumerate() {
+            let t = temperature[c];
+            assert!((t_cool - 1e-6..=t_hot + 1e-6).contains(&t), "cell {i} at {t} K, outside the {t_cool}–{t_hot} K it started in");
+        }
+        let total: f64 = cells.iter().map(|&c| enthalpy[c] * vol).sum();
+        let scale = handed_back * vol * metal_t.energy(t_hot);
+        assert!(moved.bounding.abs() < 1e-12 * total_before, "bounding {:e} J", moved.bounding);
+        assert!((total - total_before).abs() < 1e-9 * scale, "the line's enthalpy changed by {:e} J", total - total_before);
     }
 
     /// Flow-through cells on a loop (0 → 1 → 2 → 0) with a chain hanging off it (2 → 3 → 4),
