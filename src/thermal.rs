@@ -608,8 +608,9 @@ pub struct AdvectedEnergy {
     pub evaporation: f64,
     /// Enthalpy the VOF bounding's fraction changes brought in all
     /// ([`ThermalSolver::bounding_enthalpies`]), J: zero where the bounding conserves volume
-    /// (its enthalpy moves with the volume); what the volume it made or destroyed held.
-    /// Not a physical source: it shows in the energy error.
+    /// (its enthalpy moves with the volume); what the volume it made or destroyed held (and
+    /// the rare moves between clipped cells alone). Not a physical source: it shows in the
+    /// energy error.
     pub bounding: f64,
 }
 
@@ -820,11 +821,13 @@ impl ThermalSolver {
     /// Where the VOF step's bounding changed a fraction beyond what its face volumes and the
     /// transfer moved (α^{n+1} ≠ α^n − Σ±ΔV/V, from `step.before` = (metal, vapour) at the
     /// step start: isoAdvector's last-resort clip and its hand-back to the interface cells,
-    /// MULES's bound restoration), the phase volume it took from a cell leaves with that
-    /// cell's enthalpy, and the volume it gave a cell comes with the mean enthalpy of what
-    /// it took, phase by phase (gas too, which fills or yields the difference); so the
-    /// bounding moves enthalpy with the volume it moves and conserves energy wherever it
-    /// conserves volume ([`ThermalSolver::bounding_enthalpies`]).
+    /// MULES's bound restoration), a clipped cell (its fractions after the face volumes
+    /// outside [0, 1]) moves its phases at its own enthalpy, and the other cells balance
+    /// what it gained or lost, phase by phase (gas too, which fills or yields the
+    /// difference); so the bounding moves enthalpy with the volume it moves and conserves
+    /// energy wherever it conserves volume ([`ThermalSolver::bounding_enthalpies`]). What the
+    /// face volumes take from a cell beyond all it held and received (the volume the clip
+    /// gives back) leaves at its enthalpy at the step start, in sub-steps too.
     /// Open (outflow) faces let ambient gas in at `step.inflow_temperature` (K) and whatever
     /// leaves out. `phases` holds the fractions after the advection. Needs a step Courant
     /// number of at most 1.
@@ -940,13 +943,16 @@ impl ThermalSolver {
     ///   give the excess) move a phase they lose at their own enthalpy and one they gain at
     ///   the mean ē_p = Σ_{δ<0} |δ_p| e_p(T_c) / Σ_{δ<0} |δ_p| of what these cells lost (their
     ///   own e_p(T_c) where none lost any); then, where clipped cells changed phase p, they
-    ///   share the balance in proportion to |δ_p|, so that in all they bring −Σ_clipped δ_p e_p
-    ///   (what the clipped cells gained or lost) plus the volume not conserved,
-    ///   V_p = Σ_c δ_p, at their mean enthalpy Σ |δ_p| e_p / Σ |δ_p|.
+    ///   share the balance in proportion to |δ_p|, so that in all they bring −f Σ_clipped δ_p e_p
+    ///   (what the clipped cells gained or lost), with f = −Σ_other δ_p / Σ_clipped δ_p in
+    ///   [0, 1] the share of the clipped volume they balanced (1 where the volume is conserved,
+    ///   near 0 where nothing was handed back).
     ///
-    /// So the bounding conserves energy wherever it conserves volume (Σ_c δ_p = 0:
-    /// isoAdvector's clip is handed back), and returns what the volume it did not conserve
-    /// brought, J (local).
+    /// So the bounding conserves energy wherever the other cells balance the clipped cells'
+    /// volume (Σ_c δ_p = 0: isoAdvector's clip is handed back, MULES's excess placed), and
+    /// returns what it did not conserve, J (local): the volume not conserved at the clipped
+    /// cells' enthalpy, and, where only clipped cells changed a phase (MULES filling one
+    /// offending cell from another), the difference of their own enthalpies.
     fn bounding_enthalpies(&mut self, phases: &Phases, step: &PhaseTransport, temperature: &[f64]) -> f64 {
         /// How far α^* may lie outside [0, 1] by rounding in a cell that is not clipped.
         const CLIP_TOL: f64 = 1e-12;
@@ -1028,9 +1034,13 @@ impl ThermalSolver {
             let moved = sum[LOST] + sum[GAINED];
             let share = if sum[CLIPPED_CELLS] > 0.0 && moved > 0.0 {
                 let brought = -sum[LOST_ENERGY] + gain_at.map_or(sum[GAINED_ENERGY], |e| sum[GAINED] * e);
-                let not_conserved = sum[CLIPPED_VOLUME] + sum[GAINED] - sum[LOST];
-                let mean = (sum[LOST_ENERGY] + sum[GAINED_ENERGY]) / moved;
-                (-sum[CLIPPED_ENERGY] - brought + not_conserved * mean) / moved
+                // the share of the clipped cells' volume the other cells balanced (1 where
+                // the volume is conserved; 0 where nothing was handed back and the others
+                // moved rounding only; kept in [0, 1], so the others never bring more than
+                // the clipped cells' own energy, whatever the signs)
+                let clipped_volume = sum[CLIPPED_VOLUME];
+                let balanced = if clipped_volume != 0.0 { (-(sum[GAINED] - sum[LOST]) / clipped_volume).clamp(0.0, 1.0) } else { 1.0 };
+                (-balanced * sum[CLIPPED_ENERGY] - brought) / moved
             } else {
                 0.0
             };
@@ -2247,81 +2257,99 @@ mod tests {
 
     /// A cell over-drained by its face volumes and clipped, on a periodic line of four
     /// cells in a Courant 0.5 flow along +x: cell 0 holds 0.02 of metal at 6000 K, its face
-    /// volumes carry 0.03 of metal out (α^* = −0.01, clipped to 0), and the hand-back takes
-    /// the 0.01 from cells 2 and 3 (half metal at 2000 K), 0.005 each. The clipped cell gets
-    /// its volume back at its own enthalpy, so it ends as the gas it is, between its own
-    /// 6000 K and the 2000 K gas that flowed in (given it back at the hand-back's cooler
-    /// metal enthalpy, it was left ~100× below its gas's enthalpy: a temperature below zero),
-    /// the hand-back's cells pay for it, and the bounding gives nothing in all.
+    /// volumes carry 0.03 of metal out (α^* = −0.01, clipped to 0), and
+    /// - the hand-back takes the 0.01 from cells 2 and 3 (half metal at 2000 K), 0.005 each:
+    ///   the clipped cell gets its volume back at its own enthalpy, so it ends as the gas it
+    ///   is, between its own 6000 K and the 2000 K gas that flowed in (given it back at the
+    ///   hand-back's cooler metal enthalpy, it was left ~100× below its gas's enthalpy: a
+    ///   temperature below zero), the hand-back's cells pay for it, and the bounding gives
+    ///   nothing in all;
+    /// - nothing is handed back (cells 2 and 3 lose 1e-16 each, rounding): the clipped cell
+    ///   ends the same, the bounding reports the 0.01 of metal it made (at the clipped cell's
+    ///   enthalpy, less the gas it displaced), and cells 2 and 3 keep their temperatures
+    ///   (their rounding-level volumes do not take the clipped cell's balance).
     #[test]
     fn a_clipped_cell_gets_its_volume_back_at_its_own_enthalpy() {
-        let (h, dt, t_hot, t_pool) = (10e-6, 1e-9, 6000.0, 2000.0);
-        let g = Grid::new([4, 1, 1], h, [0.0; 3], [true, true, true], 2);
-        let vol = g.cell_volume();
-        let ([metal_t, gas_t, vapor_t], params) = advection_test_setup();
-        let cells: Vec<usize> = (0..4).map(|i| g.idx(i, 0, 0)).collect();
-        let mut before_metal = g.zeros();
-        let mut temperature = g.zeros();
-        for (i, &c) in cells.iter().enumerate() {
-            before_metal[c] = if i == 0 { 0.02 } else { 0.5 };
-            temperature[c] = if i == 0 { t_hot } else { t_pool };
+        for handed_back in [true, false] {
+            let (h, dt, t_hot, t_pool) = (10e-6, 1e-9, 6000.0, 2000.0);
+            let g = Grid::new([4, 1, 1], h, [0.0; 3], [true, true, true], 2);
+            let vol = g.cell_volume();
+            let ([metal_t, gas_t, vapor_t], params) = advection_test_setup();
+            let cells: Vec<usize> = (0..4).map(|i| g.idx(i, 0, 0)).collect();
+            let mut before_metal = g.zeros();
+            let mut temperature = g.zeros();
+            for (i, &c) in cells.iter().enumerate() {
+                before_metal[c] = if i == 0 { 0.02 } else { 0.5 };
+                temperature[c] = if i == 0 { t_hot } else { t_pool };
+            }
+            let before_vapor = g.zeros();
+            let before_gas: Vec<f64> = before_metal.iter().map(|m| 1.0 - m).collect();
+            let mut after_metal = before_metal.clone();
+            after_metal[cells[0]] = 0.0; // 0.02 − 0.03, clipped
+            after_metal[cells[1]] += 0.03;
+            let taken = if handed_back { 0.005 } else { 1e-16 };
+            after_metal[cells[2]] -= taken; // the hand-back, or rounding
+            after_metal[cells[3]] -= taken;
+            let after_vapor = g.zeros();
+            let gas: Vec<f64> = after_metal.iter().map(|m| 1.0 - m).collect();
+            let flux_x = 0.5 * vol / dt;
+            let mut flux = [g.zeros(), g.zeros(), g.zeros()];
+            for i in 0..=4 {
+                flux[0][g.idx(i, 0, 0)] = flux_x;
+            }
+            // metal crosses only the face between cells 0 and 1 (its periodic twin carries none)
+            let mut metal_faces = [g.zeros(), g.zeros(), g.zeros()];
+            metal_faces[0][g.idx(1, 0, 0)] = 0.03 * vol;
+            let faces = [metal_faces, [g.zeros(), g.zeros(), g.zeros()]];
+            let start = Phases {
+                metal: &before_metal,
+                gas: &before_gas,
+                vapor: &before_vapor,
+                metal_table: &metal_t,
+                gas_table: &gas_t,
+                vapor_table: &vapor_t,
+            };
+            let mut solver = ThermalSolver::new(&g, params);
+            let mut enthalpy = g.zeros();
+            solver.enthalpy_from_temperature(&start, &temperature, &mut enthalpy);
+            let e0 = enthalpy.clone();
+            let phases = Phases { metal: &after_metal, gas: &gas, vapor: &after_vapor, ..start };
+            let step = PhaseTransport {
+                flux: &flux,
+                face_volumes: &faces,
+                before: (&before_metal, &before_vapor),
+                transfer: &[],
+                dt,
+                inflow_temperature: 300.0,
+            };
+            let moved = solver.advect(&phases, &step, &mut temperature, &mut enthalpy);
+            // cell 0: 0.02 of metal and 0.48 of gas left at 6000 K, 0.5 of gas came from cell 3
+            let expected = 0.5 * (gas_t.energy(t_hot) + gas_t.energy(t_pool));
+            let got = enthalpy[cells[0]];
+            assert!(((got - expected) / expected).abs() < 1e-9, "the clipped cell: {got:e} J/m³, expected {expected:e} J/m³");
+            let t0 = temperature[cells[0]];
+            assert!(t0 > t_pool && t0 < t_hot, "the clipped cell at {t0} K");
+            let scale = 0.01 * vol * metal_t.energy(t_hot);
+            let total: f64 = cells.iter().map(|&c| (enthalpy[c] - e0[c]) * vol).sum();
+            let what = if handed_back { "handed back" } else { "not handed back" };
+            if handed_back {
+                assert!(moved.bounding.abs() < 1e-12 * scale, "{what}: bounding {:e} J", moved.bounding);
+                assert!(total.abs() < 1e-12 * scale, "{what}: the line's enthalpy changed by {total:e} J");
+                // the hand-back's cells paid what the clipped cell's metal held, half each
+                for &c in &cells[2..] {
+                    assert!(temperature[c] < t_pool - 1.0 && temperature[c] > 0.0, "cell {c} at {} K", temperature[c]);
+                }
+                let (t2, t3) = (temperature[cells[2]], temperature[cells[3]]);
+                assert!((t2 - t3).abs() < 0.1 * (t_pool - t2), "the hand-back's cells at {t2} and {t3} K");
+            } else {
+                let made = 0.01 * vol * (metal_t.energy(t_hot) - gas_t.energy(t_hot));
+                assert!(((moved.bounding - made) / made).abs() < 1e-9, "{what}: bounding {:e} J, expected {made:e} J", moved.bounding);
+                assert!(((total - made) / made).abs() < 1e-9, "{what}: the line's enthalpy changed by {total:e} J, expected {made:e} J");
+                for &c in &cells[2..] {
+                    assert!((temperature[c] - t_pool).abs() < 1e-6, "{what}: cell {c} at {} K", temperature[c]);
+                }
+            }
         }
-        let before_vapor = g.zeros();
-        let before_gas: Vec<f64> = before_metal.iter().map(|m| 1.0 - m).collect();
-        let mut after_metal = before_metal.clone();
-        after_metal[cells[0]] = 0.0; // 0.02 − 0.03, clipped
-        after_metal[cells[1]] += 0.03;
-        after_metal[cells[2]] -= 0.005; // the hand-back
-        after_metal[cells[3]] -= 0.005;
-        let after_vapor = g.zeros();
-        let gas: Vec<f64> = after_metal.iter().map(|m| 1.0 - m).collect();
-        let flux_x = 0.5 * vol / dt;
-        let mut flux = [g.zeros(), g.zeros(), g.zeros()];
-        for i in 0..=4 {
-            flux[0][g.idx(i, 0, 0)] = flux_x;
-        }
-        // metal crosses only the face between cells 0 and 1 (its periodic twin carries none)
-        let mut metal_faces = [g.zeros(), g.zeros(), g.zeros()];
-        metal_faces[0][g.idx(1, 0, 0)] = 0.03 * vol;
-        let faces = [metal_faces, [g.zeros(), g.zeros(), g.zeros()]];
-        let start = Phases {
-            metal: &before_metal,
-            gas: &before_gas,
-            vapor: &before_vapor,
-            metal_table: &metal_t,
-            gas_table: &gas_t,
-            vapor_table: &vapor_t,
-        };
-        let mut solver = ThermalSolver::new(&g, params);
-        let mut enthalpy = g.zeros();
-        solver.enthalpy_from_temperature(&start, &temperature, &mut enthalpy);
-        let e0 = enthalpy.clone();
-        let phases = Phases { metal: &after_metal, gas: &gas, vapor: &after_vapor, ..start };
-        let step = PhaseTransport {
-            flux: &flux,
-            face_volumes: &faces,
-            before: (&before_metal, &before_vapor),
-            transfer: &[],
-            dt,
-            inflow_temperature: 300.0,
-        };
-        let moved = solver.advect(&phases, &step, &mut temperature, &mut enthalpy);
-        // cell 0: 0.02 of metal and 0.48 of gas left at 6000 K, 0.5 of gas came from cell 3
-        let expected = 0.5 * (gas_t.energy(t_hot) + gas_t.energy(t_pool));
-        let got = enthalpy[cells[0]];
-        assert!(((got - expected) / expected).abs() < 1e-9, "the clipped cell: {got:e} J/m³, expected {expected:e} J/m³");
-        let t0 = temperature[cells[0]];
-        assert!(t0 > t_pool && t0 < t_hot, "the clipped cell at {t0} K");
-        let scale = 0.01 * vol * metal_t.energy(t_hot);
-        assert!(moved.bounding.abs() < 1e-12 * scale, "bounding {:e} J", moved.bounding);
-        let total: f64 = cells.iter().map(|&c| (enthalpy[c] - e0[c]) * vol).sum();
-        assert!(total.abs() < 1e-12 * scale, "the line's enthalpy changed by {total:e} J");
-        // the hand-back's cells paid what the clipped cell's metal held, half each
-        for &c in &cells[2..] {
-            assert!(temperature[c] < t_pool - 1.0 && temperature[c] > 0.0, "cell {c} at {} K", temperature[c]);
-        }
-        let (t2, t3) = (temperature[cells[2]], temperature[cells[3]]);
-        assert!((t2 - t3).abs() < 0.1 * (t_pool - t2), "the hand-back's cells at {t2} and {t3} K");
     }
 
     /// The clipped cell of a sub-cycled step: a periodic line of five cells in a Courant 4
