@@ -52,7 +52,8 @@ pub struct AdvectionReport {
     /// Surface cells.
     pub surface_cells: usize,
     /// Phase volume the local bounding could not place, clipped and handed back to the
-    /// interface cells in proportion to α(1 − α), m³ (a diagnostic: the total is conserved).
+    /// interface cells in proportion to α(1 − α), m³ (a diagnostic: the total is conserved
+    /// unless the interface is too small to take it, see `MAX_HAND_BACK`).
     pub clipped_volume: f64,
     /// Largest cell Courant number Σ|φ_out| Δt / V.
     pub courant: f64,
@@ -291,8 +292,9 @@ impl IsoAdvector {
             self.redistribute(grid, alpha, flux, dt, &mut outside);
         }
         // Clip what is left, then give the clipped volume back to the interface cells in
-        // proportion to α(1 − α) (which cannot push any cell out of [0, 1] for a correction
-        // this small), so the total is conserved to rounding.
+        // proportion to α(1 − α): α + s α(1 − α) stays in [0, 1] for |s| ≤ 1, and s is kept
+        // to at most `MAX_HAND_BACK`, so the total is conserved to rounding unless the
+        // interface is too small to take the clip (then it takes what it can).
         let clipped = grid.par_planes_mut_sum(alpha, |k, plane| {
             let (p0, mut clipped) = (grid.plane_start(k), 0.0);
             for j in 0..n[1] {
@@ -317,8 +319,8 @@ impl IsoAdvector {
                 }
                 w
             });
-            if weight * vol > 100.0 * clipped.abs() {
-                let scale = -clipped / (weight * vol);
+            if weight > 0.0 {
+                let scale = (-clipped / (weight * vol)).clamp(-MAX_HAND_BACK, MAX_HAND_BACK);
                 let a_ptr = SharedMut(alpha.as_mut_ptr());
                 (0..n[2]).into_par_iter().for_each(|k| {
                     for j in 0..n[1] {
@@ -470,6 +472,13 @@ impl IsoAdvector {
     }
 }
 
+/// The largest share s of α(1 − α) the hand-back of the clipped volume changes a cell by
+/// (α + s α(1 − α) stays in [0, 1] for |s| ≤ 1): a clip of 0.66 of a cell from a thin mist
+/// early in a keyhole run, when the plate's flat surface gives the interface a Σ α(1 − α) of
+/// only 22 cells, is handed back at s = 0.03; the guard it replaced (Σ α(1 − α) above 100
+/// times the clip) dropped it and made the volume.
+const MAX_HAND_BACK: f64 = 0.25;
+
 /// Cells slightly outside [0, 1] by rounding are left alone.
 const BOUND_TOL: f64 = 1e-14;
 
@@ -585,6 +594,37 @@ mod tests {
     /// The bounding across an open boundary face: an over-emptied or overfilled cell at the
     /// top of a column lets less or more of the phase out through the face (within what it
     /// carries), so nothing is clipped; nothing is ever drawn in from outside.
+    /// The clip's hand-back on a small interface: a line of eight cells, at rest (so the
+    /// local bounding can move nothing), two interface cells at α = 0.5 (Σ α(1 − α) = 0.5)
+    /// and a cell at α = −0.02. The clip is handed back whole (s = 0.04), where the guard
+    /// before it (Σ α(1 − α) above 100 times the clip) made the volume; a clip of 0.5 is
+    /// handed back as far as s = `MAX_HAND_BACK` allows, and every cell stays in [0, 1].
+    #[test]
+    fn a_clip_is_handed_back_to_a_small_interface_as_far_as_it_fits() {
+        let g = Grid::new([8, 1, 1], 1.0, [0.0; 3], [true; 3], 2);
+        let flux = [g.zeros(), g.zeros(), g.zeros()];
+        for (deficit, kept) in [(0.02, 0.0), (0.5, 0.5 - MAX_HAND_BACK * 0.5)] {
+            let mut iso = IsoAdvector::new(&g);
+            let mut alpha = g.zeros();
+            alpha[g.idx(2, 0, 0)] = 0.5;
+            alpha[g.idx(3, 0, 0)] = 0.5;
+            alpha[g.idx(6, 0, 0)] = -deficit;
+            let before: f64 = (0..8).map(|i| alpha[g.idx(i, 0, 0)]).sum();
+            let clipped = iso.update(&g, &mut alpha, &flux, 1.0);
+            let after: f64 = (0..8).map(|i| alpha[g.idx(i, 0, 0)]).sum();
+            assert!((clipped - deficit).abs() < 1e-15, "clipped {clipped}");
+            assert!(
+                (after - before - kept).abs() < 1e-15,
+                "a clip of {deficit}: the volume changed by {}, expected {kept}",
+                after - before
+            );
+            for i in 0..8 {
+                let a = alpha[g.idx(i, 0, 0)];
+                assert!((0.0..=1.0).contains(&a), "cell {i} at {a}");
+            }
+        }
+    }
+
     #[test]
     fn bounding_lets_the_phase_leave_through_an_open_face_but_not_enter() {
         let g = Grid::new([1, 1, 4], 1.0, [0.0; 3], [false; 3], 2);
