@@ -20,7 +20,9 @@
 //!    from upstream (or held back downstream), face by face and within what each face carries,
 //!    so that the volume is conserved; the rare remainder (tails of thin filaments, ~1e-8 of
 //!    the volume over a deformation test) is clipped and handed back to all interface cells in
-//!    proportion to α(1 − α), so the total is conserved to rounding.
+//!    proportion to α(1 − α) (at most 0.25 α(1 − α) a cell, which keeps every cell in
+//!    [0, 1]), so the total is conserved to rounding unless the interface is too small to
+//!    take it.
 
 use super::geometry::{plane_for_volume, swept_area};
 use crate::grid::{Grid, SharedMut};
