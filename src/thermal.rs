@@ -2255,6 +2255,36 @@ mod tests {
         }
     }
 
+    /// One energy advection of `g` over `dt` (s) from the fractions `before` (metal, vapour)
+    /// to `after` (gas the rest) with the temperature `temperature` (K, updated), the fluxes
+    /// and face volumes given and no transfer: what it moved, and the enthalpy (J/m³) before
+    /// and after.
+    fn advect_once_from(
+        g: &Grid,
+        tables: &[ThermalTable; 3],
+        params: ThermalParams,
+        before: (&[f64], &[f64]),
+        after: (&[f64], &[f64]),
+        flux: &[Vec<f64>; 3],
+        faces: &[[Vec<f64>; 3]; 2],
+        dt: f64,
+        temperature: &mut [f64],
+    ) -> (AdvectedEnergy, Vec<f64>, Vec<f64>) {
+        let [metal_t, gas_t, vapor_t] = tables;
+        let rest = |(m, v): (&[f64], &[f64])| -> Vec<f64> { m.iter().zip(v).map(|(m, v)| 1.0 - m - v).collect() };
+        let (before_gas, after_gas) = (rest(before), rest(after));
+        let start =
+            Phases { metal: before.0, gas: &before_gas, vapor: before.1, metal_table: metal_t, gas_table: gas_t, vapor_table: vapor_t };
+        let mut solver = ThermalSolver::new(g, params);
+        let mut enthalpy = g.zeros();
+        solver.enthalpy_from_temperature(&start, temperature, &mut enthalpy);
+        let e0 = enthalpy.clone();
+        let phases = Phases { metal: after.0, gas: &after_gas, vapor: after.1, ..start };
+        let step = PhaseTransport { flux, face_volumes: faces, before, transfer: &[], dt, inflow_temperature: 300.0 };
+        let moved = solver.advect(&phases, &step, temperature, &mut enthalpy);
+        (moved, e0, enthalpy)
+    }
+
     /// A cell over-drained by its face volumes and clipped, on a periodic line of four
     /// cells in a Courant 0.5 flow along +x: cell 0 holds 0.02 of metal at 6000 K, its face
     /// volumes carry 0.03 of metal out (α^* = −0.01, clipped to 0), and
@@ -2274,7 +2304,8 @@ mod tests {
             let (h, dt, t_hot, t_pool) = (10e-6, 1e-9, 6000.0, 2000.0);
             let g = Grid::new([4, 1, 1], h, [0.0; 3], [true, true, true], 2);
             let vol = g.cell_volume();
-            let ([metal_t, gas_t, vapor_t], params) = advection_test_setup();
+            let (tables, params) = advection_test_setup();
+            let [metal_t, gas_t, _] = &tables;
             let cells: Vec<usize> = (0..4).map(|i| g.idx(i, 0, 0)).collect();
             let mut before_metal = g.zeros();
             let mut temperature = g.zeros();
@@ -2283,7 +2314,6 @@ mod tests {
                 temperature[c] = if i == 0 { t_hot } else { t_pool };
             }
             let before_vapor = g.zeros();
-            let before_gas: Vec<f64> = before_metal.iter().map(|m| 1.0 - m).collect();
             let mut after_metal = before_metal.clone();
             after_metal[cells[0]] = 0.0; // 0.02 − 0.03, clipped
             after_metal[cells[1]] += 0.03;
@@ -2291,7 +2321,6 @@ mod tests {
             after_metal[cells[2]] -= taken; // the hand-back, or rounding
             after_metal[cells[3]] -= taken;
             let after_vapor = g.zeros();
-            let gas: Vec<f64> = after_metal.iter().map(|m| 1.0 - m).collect();
             let flux_x = 0.5 * vol / dt;
             let mut flux = [g.zeros(), g.zeros(), g.zeros()];
             for i in 0..=4 {
@@ -2301,28 +2330,17 @@ mod tests {
             let mut metal_faces = [g.zeros(), g.zeros(), g.zeros()];
             metal_faces[0][g.idx(1, 0, 0)] = 0.03 * vol;
             let faces = [metal_faces, [g.zeros(), g.zeros(), g.zeros()]];
-            let start = Phases {
-                metal: &before_metal,
-                gas: &before_gas,
-                vapor: &before_vapor,
-                metal_table: &metal_t,
-                gas_table: &gas_t,
-                vapor_table: &vapor_t,
-            };
-            let mut solver = ThermalSolver::new(&g, params);
-            let mut enthalpy = g.zeros();
-            solver.enthalpy_from_temperature(&start, &temperature, &mut enthalpy);
-            let e0 = enthalpy.clone();
-            let phases = Phases { metal: &after_metal, gas: &gas, vapor: &after_vapor, ..start };
-            let step = PhaseTransport {
-                flux: &flux,
-                face_volumes: &faces,
-                before: (&before_metal, &before_vapor),
-                transfer: &[],
+            let (moved, e0, enthalpy) = advect_once_from(
+                &g,
+                &tables,
+                params,
+                (&before_metal, &before_vapor),
+                (&after_metal, &after_vapor),
+                &flux,
+                &faces,
                 dt,
-                inflow_temperature: 300.0,
-            };
-            let moved = solver.advect(&phases, &step, &mut temperature, &mut enthalpy);
+                &mut temperature,
+            );
             // cell 0: 0.02 of metal and 0.48 of gas left at 6000 K, 0.5 of gas came from cell 3
             let expected = 0.5 * (gas_t.energy(t_hot) + gas_t.energy(t_pool));
             let got = enthalpy[cells[0]];
@@ -2368,7 +2386,8 @@ mod tests {
         let (h, dt, t_hot, t_cool) = (10e-6, 1e-9, 8000.0, 3000.0);
         let g = Grid::new([5, 1, 1], h, [0.0; 3], [true, true, true], 2);
         let vol = g.cell_volume();
-        let ([metal_t, gas_t, vapor_t], params) = advection_test_setup();
+        let (tables, params) = advection_test_setup();
+        let metal_t = &tables[0];
         let cells: Vec<usize> = (0..5).map(|i| g.idx(i, 0, 0)).collect();
         let (mut before_metal, mut temperature) = (g.zeros(), g.zeros());
         for (i, &c) in cells.iter().enumerate() {
@@ -2376,7 +2395,6 @@ mod tests {
             temperature[c] = if i == 0 || i == 2 { t_cool } else { t_hot };
         }
         let before_vapor: Vec<f64> = before_metal.iter().map(|m| 1.0 - m).collect();
-        let before_gas = g.zeros();
         let (into_1, out_of_1) = (0.0127, 0.0214);
         let mut after_metal = before_metal.clone();
         after_metal[cells[0]] -= into_1;
@@ -2386,7 +2404,6 @@ mod tests {
         after_metal[cells[3]] -= 0.5 * handed_back;
         after_metal[cells[4]] -= 0.5 * handed_back;
         let after_vapor: Vec<f64> = after_metal.iter().map(|m| 1.0 - m).collect();
-        let gas = g.zeros();
         // Courant 4 on every face; the vapour is the rest of each face's volume
         let flux_x = 4.0 * vol / dt;
         let (mut flux, mut metal_faces, mut vapor_faces) =
@@ -2402,28 +2419,18 @@ mod tests {
             vapor_faces[0][f] = flux_x * dt - metal_faces[0][f];
         }
         let faces = [metal_faces, vapor_faces];
-        let start = Phases {
-            metal: &before_metal,
-            gas: &before_gas,
-            vapor: &before_vapor,
-            metal_table: &metal_t,
-            gas_table: &gas_t,
-            vapor_table: &vapor_t,
-        };
-        let mut solver = ThermalSolver::new(&g, params);
-        let mut enthalpy = g.zeros();
-        solver.enthalpy_from_temperature(&start, &temperature, &mut enthalpy);
-        let total_before: f64 = cells.iter().map(|&c| enthalpy[c] * vol).sum();
-        let phases = Phases { metal: &after_metal, gas: &gas, vapor: &after_vapor, ..start };
-        let step = PhaseTransport {
-            flux: &flux,
-            face_volumes: &faces,
-            before: (&before_metal, &before_vapor),
-            transfer: &[],
+        let (moved, e0, enthalpy) = advect_once_from(
+            &g,
+            &tables,
+            params,
+            (&before_metal, &before_vapor),
+            (&after_metal, &after_vapor),
+            &flux,
+            &faces,
             dt,
-            inflow_temperature: 300.0,
-        };
-        let moved = solver.advect(&phases, &step, &mut temperature, &mut enthalpy);
+            &mut temperature,
+        );
+        let total_before: f64 = cells.iter().map(|&c| e0[c] * vol).sum();
         for (i, &c) in cells.iter().enumerate() {
             let t = temperature[c];
             assert!((t_cool - 1e-6..=t_hot + 1e-6).contains(&t), "cell {i} at {t} K, outside the {t_cool}–{t_hot} K it started in");
