@@ -19,7 +19,7 @@ pub enum SimError {
     #[error(
         "{quantity} became {value} in cell ({i}, {j}, {k}) at x = {x:.3e} m, y = {y:.3e} m, z = {z:.3e} m, t = {time:.6e} s (step {step})"
     )]
-    NonPhysical { quantity: &'static str, value: f64, i: usize, j: usize, k: usize, x: f64, y: f64, z: f64, time: f64, step: u64 },
+    NonPhysical { quantity: CheckedField, value: f64, i: usize, j: usize, k: usize, x: f64, y: f64, z: f64, time: f64, step: u64 },
     #[error("the energy equation did not converge at t = {time:.6e} s even with dt = {dt:.3e} s (after {retries} halvings){place}; loosen [solver] tolerances or reduce time.max_dt")]
     NotConverged { time: f64, dt: f64, retries: usize, place: String },
     #[error("the pressure equation did not converge at t = {time:.6e} s (step {step}): {iterations} iterations, residual {initial:.3e} -> {last:.3e}; reduce time.max_dt or time.max_courant")]
@@ -30,6 +30,36 @@ pub enum SimError {
     GrainsLost { count: u64, time: f64, step: u64 },
 }
 
+/// A cell field that `check_state` checks after every step (named in the message of
+/// [`SimError::NonPhysical`], and counted by [`RetryCauses`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CheckedField {
+    MetalFraction,
+    GasFraction,
+    VaporFraction,
+    /// The velocity component along axis 0, 1 or 2 (x, y, z), m/s.
+    Velocity(usize),
+    /// Pa.
+    Pressure,
+    /// K.
+    Temperature,
+}
+
+impl std::fmt::Display for CheckedField {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            CheckedField::MetalFraction => "metal volume fraction",
+            CheckedField::GasFraction => "gas volume fraction",
+            CheckedField::VaporFraction => "vapor volume fraction",
+            CheckedField::Velocity(0) => "x velocity",
+            CheckedField::Velocity(1) => "y velocity",
+            CheckedField::Velocity(_) => "z velocity",
+            CheckedField::Pressure => "pressure",
+            CheckedField::Temperature => "temperature",
+        })
+    }
+}
+
 /// How many times a step whose flow went wrong (non-finite or out-of-range fields, an
 /// unconverged pressure solve) is undone and halved before the run stops.
 pub const FLOW_RETRIES: usize = 6;
@@ -37,7 +67,7 @@ pub const FLOW_RETRIES: usize = 6;
 impl SimError {
     /// A failed check of `quantity` in cell (0, 0, 0), for tests.
     #[cfg(test)]
-    fn test_failure(quantity: &'static str, time: f64, step: u64) -> SimError {
+    fn test_failure(quantity: CheckedField, time: f64, step: u64) -> SimError {
         SimError::NonPhysical { quantity, value: f64::NAN, i: 0, j: 0, k: 0, x: 0.0, y: 0.0, z: 0.0, time, step }
     }
 
@@ -384,7 +414,7 @@ pub struct SolverTotals {
 pub struct RetryCauses {
     /// The enthalpy iteration of the energy equation did not converge.
     pub energy_solve: u64,
-    /// The flow's pressure solve did not converge.
+    /// The flow's pressure solve did not converge, or left a non-finite pressure.
     pub pressure_solve: u64,
     /// A metal, gas or vapour volume fraction left [−1e-6, 1 + 1e-6] or was not finite.
     pub volume_fraction: u64,
@@ -399,12 +429,12 @@ impl RetryCauses {
     fn count(&mut self, e: &SimError) {
         match e {
             SimError::PressureNotConverged { .. } => self.pressure_solve += 1,
-            SimError::NonPhysical { quantity, .. } if quantity.ends_with("volume fraction") => self.volume_fraction += 1,
-            SimError::NonPhysical { quantity, .. } if quantity.ends_with("velocity") => self.velocity += 1,
-            SimError::NonPhysical { quantity, .. } => {
-                debug_assert_eq!(*quantity, "temperature", "a check_state quantity without a retry cause");
-                self.temperature += 1
-            }
+            SimError::NonPhysical { quantity, .. } => match quantity {
+                CheckedField::MetalFraction | CheckedField::GasFraction | CheckedField::VaporFraction => self.volume_fraction += 1,
+                CheckedField::Velocity(_) => self.velocity += 1,
+                CheckedField::Pressure => self.pressure_solve += 1,
+                CheckedField::Temperature => self.temperature += 1,
+            },
             _ => unreachable!("not a retryable failure: {e}"),
         }
     }
@@ -876,14 +906,14 @@ impl Simulation {
     }
 
     /// Stops on non-finite or non-positive temperatures, volume fractions outside
-    /// [−1e-6, 1 + 1e-6], non-finite velocities (naming the first bad cell), a pressure
-    /// solve that did not converge, and non-finite grain velocities.
+    /// [−1e-6, 1 + 1e-6], non-finite velocities or pressures (naming the first bad cell), a
+    /// pressure solve that did not converge, and non-finite grain velocities.
     fn check_state(&mut self) -> Result<(), SimError> {
         #[cfg(test)]
         if self.failing_checks > 0 {
             self.failing_checks -= 1;
             // a simulated failure of the temperature check
-            return Err(SimError::test_failure("temperature", self.state.time, self.state.step));
+            return Err(SimError::test_failure(CheckedField::Temperature, self.state.time, self.state.step));
         }
         if let Some(d) = &self.dem {
             if d.engine.stats.non_finite > 0 {
@@ -903,12 +933,15 @@ impl Simulation {
             let s = &self.state;
             let limits = |v: f64| v.is_finite() && (-1e-6..=1.0 + 1e-6).contains(&v);
             for (quantity, field) in
-                [("metal volume fraction", &s.metal), ("gas volume fraction", &s.gas), ("vapor volume fraction", &s.vapor)]
+                [(CheckedField::MetalFraction, &s.metal), (CheckedField::GasFraction, &s.gas), (CheckedField::VaporFraction, &s.vapor)]
             {
                 self.check_cells(quantity, field, limits)?;
             }
-            for (quantity, field) in [("x velocity", &s.velocity[0]), ("y velocity", &s.velocity[1]), ("z velocity", &s.velocity[2])] {
-                self.check_cells(quantity, field, f64::is_finite)?;
+            for (axis, field) in s.velocity.iter().enumerate() {
+                self.check_cells(CheckedField::Velocity(axis), field, f64::is_finite)?;
+            }
+            if self.flow.is_some() {
+                self.check_cells(CheckedField::Pressure, &s.pressure, f64::is_finite)?;
             }
         }
         if self.flow.is_some() && !self.last_flow.pressure.converged {
@@ -924,11 +957,11 @@ impl Simulation {
         if !self.setup.case.physics.thermal {
             return Ok(());
         }
-        self.check_cells("temperature", &self.state.temperature, |v| v.is_finite() && v > 0.0)
+        self.check_cells(CheckedField::Temperature, &self.state.temperature, |v| v.is_finite() && v > 0.0)
     }
 
     /// The first interior cell whose value fails `ok`, as an error naming it.
-    fn check_cells(&self, quantity: &'static str, field: &[f64], ok: impl Fn(f64) -> bool + Sync) -> Result<(), SimError> {
+    fn check_cells(&self, quantity: CheckedField, field: &[f64], ok: impl Fn(f64) -> bool + Sync) -> Result<(), SimError> {
         use rayon::prelude::*;
         let g = &self.setup.grid;
         // the first bad cell in memory order (planes scanned in parallel)
@@ -1053,12 +1086,41 @@ mod tests {
     #[test]
     fn each_retried_step_is_counted_by_what_failed() {
         let mut causes = RetryCauses::default();
-        for quantity in ["metal volume fraction", "gas volume fraction", "vapor volume fraction", "z velocity", "temperature"] {
+        use CheckedField::*;
+        for quantity in [MetalFraction, GasFraction, VaporFraction, Velocity(2), Pressure, Temperature] {
             causes.count(&SimError::test_failure(quantity, 0.0, 0));
         }
         causes.count(&SimError::PressureNotConverged { time: 0.0, step: 0, iterations: 200, initial: 1.0, last: 0.1 });
-        assert_eq!(causes, RetryCauses { energy_solve: 0, pressure_solve: 1, volume_fraction: 3, velocity: 1, temperature: 1 });
+        assert_eq!(causes, RetryCauses { energy_solve: 0, pressure_solve: 2, volume_fraction: 3, velocity: 1, temperature: 1 });
+        assert_eq!(SimError::test_failure(Velocity(1), 0.0, 0).to_string().split(" became").next(), Some("y velocity"));
         assert_eq!(RetryCauses::from_array(causes.to_array()), causes);
+    }
+
+    /// A non-finite pressure is caught by the state's check, which names the field and the
+    /// cell (the "naming the cell, the time and the quantity"), and it counts as a
+    /// failure of the pressure solve.
+    #[test]
+    fn a_non_finite_pressure_names_its_cell() {
+        let text = crate::validate::cases::evaporation_flat_case();
+        let mut sim = Simulation::new(crate::case::load_str(&text, "pressure").unwrap());
+        sim.advance_with_retries(4e-8).unwrap();
+        assert!(sim.check_state().is_ok());
+        let g = sim.setup.grid.clone();
+        let (i, j, k) = (1, 0, g.n[2] - 2);
+        sim.state.pressure[g.idx(i, j, k)] = f64::NAN;
+        let e = sim.check_state().unwrap_err();
+        match &e {
+            SimError::NonPhysical { quantity, i: bi, j: bj, k: bk, value, .. } => {
+                assert_eq!((*quantity, *bi, *bj, *bk), (CheckedField::Pressure, i, j, k));
+                assert!(value.is_nan());
+            }
+            other => panic!("{other}"),
+        }
+        assert!(e.retryable());
+        assert!(e.to_string().starts_with(&format!("pressure became NaN in cell ({i}, {j}, {k})")), "{e}");
+        let mut causes = RetryCauses::default();
+        causes.count(&e);
+        assert_eq!(causes, RetryCauses { pressure_solve: 1, ..RetryCauses::default() });
     }
 
     /// A flow step that fails its checks is undone completely and taken again with half
