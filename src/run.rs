@@ -425,7 +425,7 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
             );
         }
     }
-    let mut progress = Progress::new(opts.progress, sim.end_time(), (sim.state.time, sim.state.step), opts.log_every);
+    let mut progress = Progress::new(opts.progress, sim.end_time(), (sim.state.time, sim.state.step), opts.log_every, sim.totals.retries);
     outputs.log = opts.progress && !progress.is_bar();
     let limit = opts.wall_limit;
     let leg = Instant::now();
@@ -1042,12 +1042,19 @@ struct Progress {
     log: Option<(f64, Instant)>,
     /// Where this process started: wall clock, simulated time (s) and step.
     started: (Instant, f64, u64),
+    /// Whether to print anything (not `--quiet`).
+    enabled: bool,
+    /// The retried steps counted so far, and how many of them this process has logged.
+    retries: (u64, u64),
 }
+
+/// At most this many retried steps are logged one by one; the rest are only counted.
+const RETRIES_LOGGED: u64 = 50;
 
 impl Progress {
     /// A bar from simulated time `start.0` (s; a resumed run's, at its step `start.1`) to `end`
     /// (s), or log lines every `log_every` wall-clock s when stderr is not a terminal.
-    fn new(enabled: bool, end: f64, start: (f64, u64), log_every: Option<f64>) -> Self {
+    fn new(enabled: bool, end: f64, start: (f64, u64), log_every: Option<f64>, retries: u64) -> Self {
         let (start, start_step) = start;
         let terminal = std::io::stderr().is_terminal();
         let bar = (enabled && terminal).then(|| {
@@ -1062,7 +1069,15 @@ impl Progress {
             b
         });
         let log = log_every.filter(|_| enabled && !terminal).map(|every| (every, Instant::now()));
-        Progress { bar, end, last_metrics: Instant::now(), log, started: (Instant::now(), start, start_step) }
+        Progress {
+            bar,
+            end,
+            last_metrics: Instant::now(),
+            log,
+            started: (Instant::now(), start, start_step),
+            enabled,
+            retries: (retries, 0),
+        }
     }
 
     fn is_bar(&self) -> bool {
@@ -1070,6 +1085,7 @@ impl Progress {
     }
 
     fn update(&mut self, sim: &Simulation) {
+        self.log_retries(sim);
         if let Some((every, last)) = &mut self.log {
             if last.elapsed().as_secs_f64() >= *every {
                 *last = Instant::now();
@@ -1111,6 +1127,39 @@ impl Progress {
         }
     }
 
+    /// Prints the line of [`Progress::retry_line`], if any.
+    fn log_retries(&mut self, sim: &Simulation) {
+        if let Some(line) = self.retry_line(sim) {
+            match &self.bar {
+                Some(b) => b.println(line),
+                None => eprintln!("{line}"),
+            }
+        }
+    }
+
+    /// A line for a step that had to be retried since the last call (what failed, where and
+    /// when), for the first `RETRIES_LOGGED` of them, then one line saying the rest are only
+    /// counted (`summary.json` counts them all). None under `--quiet`.
+    fn retry_line(&mut self, sim: &Simulation) -> Option<String> {
+        let (seen, logged) = &mut self.retries;
+        if sim.totals.retries == *seen {
+            return None;
+        }
+        let new = sim.totals.retries - *seen;
+        *seen = sim.totals.retries;
+        if !self.enabled || *logged > RETRIES_LOGGED {
+            return None;
+        }
+        *logged += 1;
+        Some(if *logged > RETRIES_LOGGED {
+            format!("  (more than {RETRIES_LOGGED} steps retried: the rest are counted in summary.json's step_retries and step_retry_causes, not logged)")
+        } else {
+            let reason = sim.last_retry.as_deref().unwrap_or("no reason recorded");
+            let tries = if new > 1 { format!(" ({new} tries)") } else { String::new() };
+            format!("  step {} retried{tries}: {reason}", sim.state.step)
+        })
+    }
+
     /// `  t = 12.345/416.670 µs (3.0 %)  step 1234  dt 4.00e-8 s  5.2 steps/s  wall 4m 00s  ETA 2h 10m`:
     /// the ETA at this process's own pace in simulated time.
     fn pace_line(&self, sim: &Simulation) -> String {
@@ -1147,5 +1196,38 @@ fn format_wall(s: f64) -> String {
         60..=3599 => format!("{}m {:02}s", s / 60, s % 60),
         3600..=86_399 => format!("{}h {:02}m", s / 3600, (s % 3600) / 60),
         _ => format!("{}d {:02}h", s / 86_400, (s % 86_400) / 3600),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A retried step gets a log line that says what failed, for the first
+    /// `RETRIES_LOGGED` retries; then one line says the rest are only counted.
+    #[test]
+    fn a_retried_step_is_logged_with_what_failed() {
+        let text = crate::validate::cases::evaporation_flat_case();
+        let mut sim = Simulation::new(crate::case::load_str(&text, "retry log").unwrap());
+        let mut progress = Progress::new(true, sim.end_time(), (0.0, 0), None, 0);
+        sim.advance_with_retries(4e-8).unwrap();
+        assert_eq!(progress.retry_line(&sim), None);
+        sim.failing_checks = 1;
+        sim.advance_with_retries(4e-8).unwrap();
+        let line = progress.retry_line(&sim).unwrap();
+        assert!(line.starts_with("  step 2 retried: step of 4.000e-8 s undone and halved: temperature became"), "{line}");
+        assert_eq!(progress.retry_line(&sim), None);
+        let mut lines = Vec::new();
+        for _ in 0..2 * RETRIES_LOGGED {
+            sim.totals.retries += 2;
+            lines.extend(progress.retry_line(&sim));
+        }
+        assert_eq!(lines.len() as u64, RETRIES_LOGGED);
+        assert!(lines[0].contains("retried (2 tries)"), "{}", lines[0]);
+        assert!(lines.last().unwrap().starts_with("  (more than 50 steps retried"));
+        // quiet: nothing
+        let mut quiet = Progress::new(false, sim.end_time(), (0.0, 0), None, sim.totals.retries);
+        sim.totals.retries += 1;
+        assert_eq!(quiet.retry_line(&sim), None);
     }
 }

@@ -490,6 +490,9 @@ pub struct Simulation {
     pub last_flow: crate::flow::ns::FlowReport,
     /// The last energy solve that did not converge, for the error message.
     pub(crate) energy_failure: Option<EnergyFailure>,
+    /// Why the last retried step was undone (time, the step's size and what failed), for
+    /// the run's log.
+    pub last_retry: Option<String>,
     /// Wall time of the flow step's parts over the run (forces and pressure operator,
     /// viscous predictor, projection), s, and the MG-PCG iterations of its viscous (three
     /// components together) and pressure solves.
@@ -668,6 +671,7 @@ impl Simulation {
             timers: StageTimers::default(),
             flow_times: FlowTimes::default(),
             energy_failure: None,
+            last_retry: None,
             totals: SolverTotals::default(),
             last: StepReport::default(),
             ray_stats: Default::default(),
@@ -819,9 +823,7 @@ impl Simulation {
                         if !retry {
                             return Err(e);
                         }
-                        if std::env::var_os("KEYHOLE_DEBUG").is_some() {
-                            eprintln!("debug: step of {dt:.3e} s undone and halved: {e}");
-                        }
+                        self.last_retry = Some(format!("step of {dt:.3e} s undone and halved: {e}"));
                         self.thermal.forget_history();
                         flow_retries += 1;
                         self.totals.retries += 1;
@@ -835,6 +837,11 @@ impl Simulation {
                 retries += 1;
                 self.totals.retries += 1;
                 self.totals.retry_causes.energy_solve += 1;
+                self.last_retry = Some(format!(
+                    "step of {dt:.3e} s at t = {:.6e} s undone and halved: the energy equation did not converge{}",
+                    self.state.time,
+                    self.energy_failure_place()
+                ));
                 if retries > 12 {
                     return Err(SimError::NotConverged { time: self.state.time, dt, retries, place: self.energy_failure_place() });
                 }
