@@ -220,12 +220,33 @@ fn largest_region(grid: &Grid, inside: impl Fn(usize) -> bool + Sync) -> Vec<boo
 /// Depth of the vapour depression below the original surface, m: the largest drop of the
 /// metal column height Σ_k α_1 ΔL under `substrate_top` (0 on a flat plate).
 pub fn keyhole_depth(grid: &Grid, metal: &[f64], substrate_top: f64) -> f64 {
+    deepest_column(grid, metal, substrate_top, |_, _| true)
+}
+
+/// The depression under the beam, m: [`keyhole_depth`] over the columns whose centres lie
+/// within `radius` (m) of the beam axis `axis` (x, y; m), and the column the axis falls in.
+/// Behind a moving beam the depression may stay open where the melt does not come back
+/// (a trench, or spatter that left): this is the depth the beam itself drills, the one an
+/// X-ray image of the keyhole shows.
+pub fn keyhole_depth_near(grid: &Grid, metal: &[f64], substrate_top: f64, axis: [f64; 2], radius: f64) -> f64 {
+    let column_of = |d: usize| ((axis[d] - grid.origin[d]) / grid.cell).floor().clamp(0.0, (grid.n[d] - 1) as f64) as usize;
+    let own = (column_of(0), column_of(1));
+    deepest_column(grid, metal, substrate_top, |i, j| {
+        let x = grid.origin[0] + (i as f64 + 0.5) * grid.cell - axis[0];
+        let y = grid.origin[1] + (j as f64 + 0.5) * grid.cell - axis[1];
+        (i, j) == own || x.hypot(y) <= radius
+    })
+}
+
+/// The largest drop of the metal column height below `substrate_top` over the columns
+/// (i, j) that `take` accepts, m (0 if none drops).
+fn deepest_column(grid: &Grid, metal: &[f64], substrate_top: f64, take: impl Fn(usize, usize) -> bool + Sync) -> f64 {
     let n = grid.n;
     let lowest = (0..n[1])
         .into_par_iter()
         .map(|j| {
             let mut low = f64::INFINITY;
-            for i in 0..n[0] {
+            for i in (0..n[0]).filter(|&i| take(i, j)) {
                 let height: f64 = (0..n[2]).map(|k| metal[grid.idx(i, j, k)]).sum::<f64>() * grid.cell;
                 low = low.min(grid.origin[2] + height);
             }
@@ -452,5 +473,37 @@ mod tests {
         a[g.idx(2, 2, 5)] = 0.0;
         a[g.idx(2, 2, 4)] = 0.25;
         assert!((keyhole_depth(&g, &a, 5.5e-5) - 1.25e-5).abs() < 1e-15);
+    }
+
+    /// The depth under the beam sees only the columns within the radius of its axis (and
+    /// the one the axis is in): a trench behind the beam is not the beam's keyhole.
+    #[test]
+    fn the_depth_under_the_beam_ignores_a_trench_behind_it() {
+        let g = Grid::new([12, 4, 10], 1e-5, [0.0; 3], [false; 3], 2);
+        let mut a = g.zeros();
+        for k in 0..5 {
+            for j in 0..4 {
+                for i in 0..12 {
+                    a[g.idx(i, j, k)] = 1.0;
+                }
+            }
+        }
+        let top = 5e-5;
+        // a trench 3 cells deep at i = 1, a keyhole 1.5 cells deep at i = 9
+        for k in 2..5 {
+            a[g.idx(1, 0, k)] = 0.0;
+        }
+        a[g.idx(9, 0, 4)] = 0.0;
+        a[g.idx(9, 0, 3)] = 0.5;
+        assert!((keyhole_depth(&g, &a, top) - 3e-5).abs() < 1e-15);
+        let near = |x: f64, r: f64| keyhole_depth_near(&g, &a, top, [x, 0.0], r);
+        assert!((near(9.5e-5, 2.5e-5) - 1.5e-5).abs() < 1e-15);
+        // from x = 4.5e-5 the trench's column centre (1.5e-5, 0.5e-5) is 3.04e-5 away
+        assert!((near(4.5e-5, 3.0e-5) - 0.0).abs() < 1e-15);
+        assert!((near(4.5e-5, 3.1e-5) - 3e-5).abs() < 1e-15);
+        // a radius below half a cell still takes the axis's own column
+        assert!((near(9.2e-5, 1e-7) - 1.5e-5).abs() < 1e-15);
+        // an axis outside the domain takes the nearest edge column
+        assert!((near(-1e-3, 1e-7) - 0.0).abs() < 1e-15);
     }
 }

@@ -202,12 +202,13 @@ fn print_stats(dir: &std::path::Path, s: &keyhole::stats::WindowStats) {
     let text = format!(
         "{}: {} outputs from {:.2} to {:.2} µs (last row at {:.2} µs, step {})\n\
          \x20 keyhole depth        {}\n\
+         {}\
          \x20 front-wall angle     {:.1} ± {:.1}° ({:.1}–{:.1})\n\
          \x20 absorptivity         {:.3} ± {:.3} ({:.3}–{:.3})\n\
          \x20 melt depth           {}\n\
          \x20 melt width           {}\n\
          \x20 largest speeds       vapour {:.0}–{:.0} m/s, melt {:.2}–{:.2} m/s\n\
-         \x20 balances (last row)  metal {:+.1e}, vapour {:+.1e}, energy {:+.1e}\n",
+         \x20 balances (last row)  metal {:+.1e}, vapour {:+.1e}, energy {:+.1e}\n{}",
         dir.display(),
         s.rows,
         s.from_s * 1e6,
@@ -215,6 +216,7 @@ fn print_stats(dir: &std::path::Path, s: &keyhole::stats::WindowStats) {
         s.last_time_s * 1e6,
         s.last_step,
         um(&s.keyhole_depth_m),
+        s.keyhole_depth_at_beam_m.as_ref().map_or(String::new(), |d| format!("  under the beam       {}\n", um(d))),
         f.mean,
         f.std,
         f.min,
@@ -231,7 +233,8 @@ fn print_stats(dir: &std::path::Path, s: &keyhole::stats::WindowStats) {
         m.max,
         s.mass_error_metal,
         s.mass_error_vapor,
-        s.energy_error
+        s.energy_error,
+        s.metal_outflow_m3.map_or(String::new(), |v| format!("  metal out (last row) {v:.3e} m³ through the open boundaries\n"))
     );
     let _ = std::io::stdout().lock().write_all(text.as_bytes());
 }

@@ -712,13 +712,29 @@ impl ResumedOutputs {
     /// Reads them from checkpoint `c` of simulation `sim` (which run writes fields).
     fn read(c: &Checkpoint, sim: &Simulation, fields: bool) -> Result<ResumedOutputs, CheckpointError> {
         let values = c.f64s("run.metrics")?;
-        if values.is_empty() || values.len() % 26 != 0 {
+        // checkpoints before the columns were counted have the 26 of then
+        let columns = match c.u64("run.metrics_columns") {
+            Ok(n) => n as usize,
+            Err(CheckpointError::Missing(_)) => crate::io::METRIC_COLUMNS_BEFORE_BEAM_DEPTH,
+            Err(e) => return Err(e),
+        };
+        if values.is_empty()
+            || !(crate::io::METRIC_COLUMNS_BEFORE_BEAM_DEPTH..=crate::io::METRIC_COUNT).contains(&columns)
+            || values.len() % columns != 0
+        {
             return Err(CheckpointError::Invalid {
                 name: "run.metrics".into(),
-                what: format!("{} values is not a whole number of rows", values.len()),
+                what: format!("{} values is not a whole number of rows of {columns}", values.len()),
             });
         }
-        let rows: Vec<Metrics> = values.chunks_exact(26).map(|v| Metrics::from_values(v.try_into().expect("26 values"))).collect();
+        let rows: Vec<Metrics> = values
+            .chunks_exact(columns)
+            .map(|v| {
+                let mut row = [f64::NAN; crate::io::METRIC_COUNT];
+                row[..columns].copy_from_slice(v);
+                Metrics::from_values(&row)
+            })
+            .collect();
         let frames = c.u64("run.frames")? as usize;
         if fields && frames != rows.len() {
             return Err(CheckpointError::Invalid {
@@ -817,6 +833,7 @@ impl Outputs {
         sim.save_state(&mut w);
         let rows: Vec<f64> = self.rows.iter().flat_map(|r| r.values()).collect();
         w.f64s("run.metrics", &rows);
+        w.u64("run.metrics_columns", crate::io::METRIC_COUNT as u64);
         w.f64("run.wall_seconds", self.wall_before + self.wall.elapsed().as_secs_f64());
         w.u64("run.frames", self.pvd.len() as u64);
         let times: Vec<f64> = self.sections.iter().map(|s| s.time).collect();

@@ -1049,6 +1049,12 @@ impl Simulation {
             max_vapor_speed_m_s: self.comm.max(crate::flow::max_cell_speed_where(g, &s.flux, |c| s.vapor[c] >= 0.5)),
             evaporated_mass_kg: s.evaporated_volume * rho_metal,
             front_wall_angle_deg: diagnostics::front_wall_angle(g, &s.metal, top, dir),
+            keyhole_depth_at_beam_m: self.setup.laser.as_ref().map_or(0.0, |l| {
+                // where the beam is, or where it was when its path ended
+                let axis = l.path.state_at(s.time).map(|b| b.position).or_else(|| l.path.segments.last().map(|seg| seg.to));
+                axis.map_or(0.0, |axis| diagnostics::keyhole_depth_near(g, &s.metal, top, axis, l.beam.radius))
+            }),
+            metal_outflow_m3: s.outflow_volume[0],
         }
     }
 }

@@ -34,6 +34,10 @@ pub struct WindowStats {
     pub rows: usize,
     /// Keyhole depth below the original surface, m.
     pub keyhole_depth_m: Spread,
+    /// The depression under the beam (within R0 of its axis), m; None for a `metrics.csv`
+    /// without the column or with rows in the window that have no value (resumed from an
+    /// older checkpoint).
+    pub keyhole_depth_at_beam_m: Option<Spread>,
     /// Front-wall angle from the horizontal, degrees.
     pub front_wall_angle_deg: Spread,
     pub absorptivity: Spread,
@@ -49,6 +53,9 @@ pub struct WindowStats {
     pub mass_error_metal: f64,
     pub mass_error_vapor: f64,
     pub energy_error: f64,
+    /// Metal volume out of the domain by the last row (spatter), m³; None without the column
+    /// or its value.
+    pub metal_outflow_m3: Option<f64>,
 }
 
 /// The statistics of `folder/metrics.csv` over [from, to] (s); without `from` the window
@@ -79,11 +86,16 @@ pub fn window_stats(folder: &Path, from: Option<f64>, to: Option<f64>) -> Result
         return Err(format!("{} has no rows between t = {lo:.4e} s and {hi:.4e} s (its last is at {end:.4e} s)", path.display()));
     }
     let spread = |c: usize| Spread::of(&window.iter().map(|r| r[c]).collect::<Vec<f64>>());
+    // the columns added later: a value in every row of the window, or none
+    let optional = |name: &str| header.iter().position(|h| h == name);
+    let at_beam = optional("keyhole_depth_at_beam_m").filter(|&c| window.iter().all(|r| r[c].is_finite())).map(spread);
+    let outflow = optional("metal_outflow_m3").map(|c| last[c]).filter(|v| v.is_finite());
     Ok(WindowStats {
         from_s: lo,
         to_s: hi,
         rows: window.len(),
         keyhole_depth_m: spread(columns[0]),
+        keyhole_depth_at_beam_m: at_beam,
         front_wall_angle_deg: spread(columns[1]),
         absorptivity: spread(columns[2]),
         melt_depth_m: spread(columns[3]),
@@ -95,6 +107,7 @@ pub fn window_stats(folder: &Path, from: Option<f64>, to: Option<f64>) -> Result
         mass_error_metal: last[em],
         mass_error_vapor: last[ev],
         energy_error: last[ee],
+        metal_outflow_m3: outflow,
     })
 }
 

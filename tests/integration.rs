@@ -539,7 +539,8 @@ fn a_dem_only_rain_run_writes_grains_metrics_and_summary() {
     assert_eq!(&header[..12], &METRIC_COLUMNS[..12].iter().map(|s| s.to_string()).collect::<Vec<_>>()[..]);
     assert_eq!(&header[15..19], &["particles", "particles_removed", "particle_kinetic_energy_J", "particle_max_speed_m_s"]);
     assert_eq!(&header[19..22], &["laser_power_W", "escaped_power_W", "residual_power_W"]);
-    assert_eq!(&header[22..], &["max_melt_speed_m_s", "max_vapor_speed_m_s", "evaporated_mass_kg", "front_wall_angle_deg"]);
+    assert_eq!(&header[22..26], &["max_melt_speed_m_s", "max_vapor_speed_m_s", "evaporated_mass_kg", "front_wall_angle_deg"]);
+    assert_eq!(&header[26..], &["keyhole_depth_at_beam_m", "metal_outflow_m3"]);
     let last = mrows.last().unwrap();
     assert_eq!(last[15] as usize, n);
     // the counts are written as integers, the rest in scientific notation

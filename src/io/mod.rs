@@ -56,10 +56,22 @@ pub struct Metrics {
     pub evaporated_mass_kg: f64,
     /// Angle of the keyhole's front wall from the horizontal, degrees (0: no keyhole).
     pub front_wall_angle_deg: f64,
+    /// Depth of the depression under the beam below the original surface, m: over the
+    /// columns within the beam's 1/e² radius R0 of its axis (`keyhole_depth_m` is over the
+    /// whole plate and may lie in a trench behind the beam). NaN in rows resumed from a
+    /// checkpoint written before the column existed.
+    pub keyhole_depth_at_beam_m: f64,
+    /// Metal volume that has left the domain through its open boundaries since t = 0
+    /// (spatter), m³. NaN in rows resumed from a checkpoint written before the column existed.
+    pub metal_outflow_m3: f64,
 }
 
+/// Columns of `metrics.csv` in the checkpoints written before `keyhole_depth_at_beam_m` and
+/// `metal_outflow_m3` (their rows are read with those two as NaN).
+pub const METRIC_COLUMNS_BEFORE_BEAM_DEPTH: usize = 26;
+
 /// Column names of `metrics.csv`, in order (the particle columns follow DESIGN.md's).
-pub const METRIC_COLUMNS: [&str; 26] = [
+pub const METRIC_COLUMNS: [&str; METRIC_COUNT] = [
     "time_s",
     "step",
     "dt_s",
@@ -86,7 +98,12 @@ pub const METRIC_COLUMNS: [&str; 26] = [
     "max_vapor_speed_m_s",
     "evaporated_mass_kg",
     "front_wall_angle_deg",
+    "keyhole_depth_at_beam_m",
+    "metal_outflow_m3",
 ];
+
+/// How many columns `metrics.csv` has.
+pub const METRIC_COUNT: usize = 28;
 
 impl Metrics {
     /// Field-wise maximum of two rows.
@@ -126,11 +143,13 @@ impl Metrics {
             max_vapor_speed_m_s: self.max_vapor_speed_m_s.max(o.max_vapor_speed_m_s),
             evaporated_mass_kg: self.evaporated_mass_kg.max(o.evaporated_mass_kg),
             front_wall_angle_deg: self.front_wall_angle_deg.max(o.front_wall_angle_deg),
+            keyhole_depth_at_beam_m: self.keyhole_depth_at_beam_m.max(o.keyhole_depth_at_beam_m),
+            metal_outflow_m3: self.metal_outflow_m3.max(o.metal_outflow_m3),
         }
     }
 
     /// The row of these values in [`METRIC_COLUMNS`] order (the counts rounded).
-    pub fn from_values(v: &[f64; 26]) -> Metrics {
+    pub fn from_values(v: &[f64; METRIC_COUNT]) -> Metrics {
         let count = |x: f64| if x > 0.0 { x.round() as u64 } else { 0 };
         Metrics {
             time_s: v[0],
@@ -159,11 +178,13 @@ impl Metrics {
             max_vapor_speed_m_s: v[23],
             evaporated_mass_kg: v[24],
             front_wall_angle_deg: v[25],
+            keyhole_depth_at_beam_m: v[26],
+            metal_outflow_m3: v[27],
         }
     }
 
     /// Values in [`METRIC_COLUMNS`] order.
-    pub fn values(&self) -> [f64; 26] {
+    pub fn values(&self) -> [f64; METRIC_COUNT] {
         [
             self.time_s,
             self.step as f64,
@@ -191,6 +212,8 @@ impl Metrics {
             self.max_vapor_speed_m_s,
             self.evaporated_mass_kg,
             self.front_wall_angle_deg,
+            self.keyhole_depth_at_beam_m,
+            self.metal_outflow_m3,
         ]
     }
 }
