@@ -632,7 +632,8 @@ impl Simulation {
                 pressure_tolerance: c.solver.pressure_tolerance,
                 viscous_tolerance: c.solver.viscous_tolerance,
                 max_iterations: 200,
-                semi_lagrangian: c.flow.momentum_advection == crate::case::MomentumAdvection::SemiLagrangian,
+                semi_lagrangian: c.flow.momentum_advection.is_semi_lagrangian(),
+                mass_weighted_departure: c.flow.momentum_advection == crate::case::MomentumAdvection::SemiLagrangianMass,
             };
             let mut f = crate::flow::ns::FlowSolver::new(&g, params, props);
             f.marangoni = c.physics.marangoni;

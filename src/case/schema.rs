@@ -667,6 +667,16 @@ pub enum MomentumAdvection {
     #[default]
     Upwind,
     SemiLagrangian,
+    /// Semi-Lagrangian with the departure point's velocity weighted by the face densities of
+    /// its interpolation stencil (Σ w ρ u / Σ w ρ): the momentum carried, not the velocity.
+    SemiLagrangianMass,
+}
+
+impl MomentumAdvection {
+    /// Whether the advection is semi-Lagrangian (stable at any Courant number).
+    pub fn is_semi_lagrangian(self) -> bool {
+        matches!(self, MomentumAdvection::SemiLagrangian | MomentumAdvection::SemiLagrangianMass)
+    }
 }
 
 /// The prescribed field.

@@ -607,7 +607,7 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
         }
     }
     cx.range(&["time", "max_courant"], case.time.max_courant, "(Courant number)", Open(0.0), Closed(10.0));
-    if ph.flow && case.time.max_courant > 1.0 && case.flow.momentum_advection != MomentumAdvection::SemiLagrangian {
+    if ph.flow && case.time.max_courant > 1.0 && !case.flow.momentum_advection.is_semi_lagrangian() {
         cx.fail(
             &["time", "max_courant"],
             case.time.max_courant,
@@ -617,7 +617,7 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
     if let Some(gas) = case.time.max_gas_courant {
         if cx.range(&["time", "max_gas_courant"], gas, "(Courant number)", Open(0.0), Closed(20.0))
             && gas > 1.0
-            && case.flow.momentum_advection != MomentumAdvection::SemiLagrangian
+            && !case.flow.momentum_advection.is_semi_lagrangian()
         {
             cx.fail(
                 &["time", "max_gas_courant"],
@@ -632,7 +632,7 @@ pub fn validate_in(mut case: Case, text: Option<&str>, base: Option<&Path>) -> R
     } else if sub_cycles > 1
         && ph.flow
         && case.time.max_courant * sub_cycles as f64 > 1.0
-        && case.flow.momentum_advection != MomentumAdvection::SemiLagrangian
+        && !case.flow.momentum_advection.is_semi_lagrangian()
     {
         cx.fail(
             &["time", "metal_sub_cycles"],

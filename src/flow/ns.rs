@@ -57,6 +57,10 @@ pub struct FlowParams {
     /// Semi-Lagrangian momentum advection (stable at any Courant number) in place of the
     /// explicit first-order upwind.
     pub semi_lagrangian: bool,
+    /// With `semi_lagrangian`: the departure velocity weighted by the face densities of
+    /// its stencil, Σ w ρ u / Σ w ρ (the heavy phase does not take up the light phase's
+    /// velocity across an interface), in place of the plain trilinear Σ w u.
+    pub mass_weighted_departure: bool,
 }
 
 /// Outcome of one flow step.
@@ -704,6 +708,9 @@ impl FlowSolver {
         // interior corners are read by their linear index: the base's, plus the stride of
         // each axis taken
         let first = if interior { g.idx_signed(base[0], base[1], base[2]) } else { 0 };
+        if self.params.mass_weighted_departure {
+            return self.mass_weighted_corners(vel, a, base, w, interior.then_some(first));
+        }
         let mut value = 0.0;
         for corner in 0..8usize {
             let mut at = base;
@@ -723,6 +730,66 @@ impl FlowSolver {
             }
         }
         value
+    }
+
+    /// The departure velocity of [`FlowSolver::departure_value`] with each of the eight
+    /// corners of its trilinear stencil (`base`, fractions `w`) weighted by its face density
+    /// as well: Σ w ρ u / Σ w ρ, the momentum per mass at the departure point. Across a
+    /// melt–vapour interface (density ratio 2e4) the plain Σ w u hands a melt face a share of
+    /// the vapour's speed each step, and at hundreds of m/s that share tears melt off; with
+    /// the densities it is the vapour's momentum that is handed over, which is 2e4 times
+    /// less. `first`: the base's linear index when every corner is an interior face.
+    fn mass_weighted_corners(&self, vel: &[Vec<f64>; 3], a: usize, base: [isize; 3], w: [f64; 3], first: Option<usize>) -> f64 {
+        let s = self.grid.stride();
+        let (mut momentum, mut mass) = (0.0, 0.0);
+        for corner in 0..8usize {
+            let mut at = base;
+            let mut offset = 0;
+            let mut weight = 1.0;
+            for b in 0..3 {
+                if (corner >> b) & 1 == 1 {
+                    weight *= w[b];
+                    at[b] += 1;
+                    offset += s[b];
+                } else {
+                    weight *= 1.0 - w[b];
+                }
+            }
+            if weight == 0.0 {
+                continue;
+            }
+            let (u, rho) = match first {
+                Some(i) => {
+                    let f = i + offset;
+                    (vel[a][f], 0.5 * (self.rho[f - s[a]] + self.rho[f]))
+                }
+                None => (self.face_value(vel, a, at), self.face_density(a, at)),
+            };
+            momentum += weight * rho * u;
+            mass += weight * rho;
+        }
+        if mass > 0.0 {
+            momentum / mass
+        } else {
+            0.0
+        }
+    }
+
+    /// Density of the face of component `a` at signed face-grid index `at`, kg/m³: the mean
+    /// of its two cells, with indices outside the domain clamped to the nearest cell
+    /// (wrapped across periodic axes).
+    fn face_density(&self, a: usize, at: [isize; 3]) -> f64 {
+        let g = &self.grid;
+        let cell = |mut q: [isize; 3]| {
+            for b in 0..3 {
+                let nb = g.n[b] as isize;
+                q[b] = if g.periodic[b] { q[b].rem_euclid(nb) } else { q[b].clamp(0, nb - 1) };
+            }
+            g.idx(q[0] as usize, q[1] as usize, q[2] as usize)
+        };
+        let mut low = at;
+        low[a] -= 1;
+        0.5 * (self.rho[cell(low)] + self.rho[cell(at)])
     }
 
     /// The face of component `a` at index `ijk` of its face grid (first unknown face `off`
@@ -1287,7 +1354,55 @@ mod tests {
             viscous_tolerance: 1e-10,
             max_iterations: 200,
             semi_lagrangian: false,
+            mass_weighted_departure: false,
         }
+    }
+
+    /// Semi-Lagrangian departure across a heavy–light interface: a heavy face whose
+    /// departure point lies half-way into the light fluid (moving at 100 m/s) takes half
+    /// of that speed from the plain trilinear stencil, and the light fluid's share of the
+    /// momentum, 100 ρ_l/(ρ_h + ρ_l), from the mass-weighted one; away from the interface
+    /// the two agree.
+    #[test]
+    fn a_mass_weighted_departure_does_not_hand_the_light_phase_speed_to_the_heavy() {
+        let h = 1e-5;
+        let g = Grid::new([6, 6, 6], h, [0.0; 3], [false; 3], 2);
+        let (heavy, light) = (4000.0, 1.0);
+        let props = FluidProperties { density: [heavy, light, light], viscosity: [0.01; 3], surface_tension: 0.0 };
+        let mut metal = g.zeros();
+        let mut gas = g.zeros();
+        for k in 0..6 {
+            for j in 0..6 {
+                for i in 0..6 {
+                    if k < 3 {
+                        metal[g.idx(i, j, k)] = 1.0;
+                    } else {
+                        gas[g.idx(i, j, k)] = 1.0;
+                    }
+                }
+            }
+        }
+        let dt = 1e-8;
+        let mut vel = [g.zeros(), g.zeros(), g.filled(-0.5 * h / dt)];
+        for k in 3..6 {
+            for j in 0..6 {
+                for i in 0..=6 {
+                    vel[0][g.idx(i, j, k)] = 100.0;
+                }
+            }
+        }
+        let departure = |mass: bool, k: usize| {
+            let params = FlowParams { semi_lagrangian: true, mass_weighted_departure: mass, ..closed_box_params([0.0; 3]) };
+            let mut flow = FlowSolver::new(&g, params, props);
+            flow.update_properties(&metal, &gas, &g.zeros());
+            assert_eq!((flow.face_density(0, [3, 3, 2]), flow.face_density(0, [3, 3, 3])), (heavy, light));
+            assert_eq!(flow.face_density(0, [0, 3, 2]), heavy);
+            flow.departure_value(&vel, 0, [3, 3, k as isize], g.idx(2, 3, k), g.idx(3, 3, k), dt)
+        };
+        assert!((departure(false, 2) - 50.0).abs() < 1e-12);
+        let share = 100.0 * light / (heavy + light);
+        assert!((departure(true, 2) - share).abs() < 1e-12 * share.max(1.0), "{}", departure(true, 2));
+        assert!((departure(false, 4) - 100.0).abs() < 1e-12 && (departure(true, 4) - 100.0).abs() < 1e-12);
     }
 
     /// Φ of a linear shear u_x = γ z is μγ² in every interior cell, and a solid-body
