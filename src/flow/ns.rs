@@ -708,40 +708,13 @@ impl FlowSolver {
         // interior corners are read by their linear index: the base's, plus the stride of
         // each axis taken
         let first = if interior { g.idx_signed(base[0], base[1], base[2]) } else { 0 };
-        if self.params.mass_weighted_departure {
-            return self.mass_weighted_corners(vel, a, base, w, interior.then_some(first));
-        }
-        let mut value = 0.0;
-        for corner in 0..8usize {
-            let mut at = base;
-            let mut offset = 0;
-            let mut weight = 1.0;
-            for b in 0..3 {
-                if (corner >> b) & 1 == 1 {
-                    weight *= w[b];
-                    at[b] += 1;
-                    offset += s[b];
-                } else {
-                    weight *= 1.0 - w[b];
-                }
-            }
-            if weight != 0.0 {
-                value += weight * if interior { va[first + offset] } else { self.face_value(vel, a, at) };
-            }
-        }
-        value
-    }
-
-    /// The departure velocity of [`FlowSolver::departure_value`] with each of the eight
-    /// corners of its trilinear stencil (`base`, fractions `w`) weighted by its face density
-    /// as well: Σ w ρ u / Σ w ρ, the momentum per mass at the departure point. Across a
-    /// melt–vapour interface (density ratio 2e4) the plain Σ w u hands a melt face a share of
-    /// the vapour's speed each step, and at hundreds of m/s that share tears melt off; with
-    /// the densities it is the vapour's momentum that is handed over, which is 2e4 times
-    /// less. `first`: the base's linear index when every corner is an interior face.
-    fn mass_weighted_corners(&self, vel: &[Vec<f64>; 3], a: usize, base: [isize; 3], w: [f64; 3], first: Option<usize>) -> f64 {
-        let s = self.grid.stride();
-        let (mut momentum, mut mass) = (0.0, 0.0);
+        // with mass_weighted_departure each corner is weighted by its face density too:
+        // Σ w ρ u / Σ w ρ, the momentum per mass at the departure point. Across a melt–vapour
+        // interface (density ratio 2e4) the plain Σ w u hands a melt face a share of the
+        // vapour's speed each step, and at hundreds of m/s that share tears melt off; with the
+        // densities it is the vapour's momentum that is handed over, 2e4 times less.
+        let mass_weighted = self.params.mass_weighted_departure;
+        let (mut value, mut mass) = (0.0, 0.0);
         for corner in 0..8usize {
             let mut at = base;
             let mut offset = 0;
@@ -758,18 +731,24 @@ impl FlowSolver {
             if weight == 0.0 {
                 continue;
             }
-            let (u, rho) = match first {
-                Some(i) => {
-                    let f = i + offset;
-                    (vel[a][f], 0.5 * (self.rho[f - s[a]] + self.rho[f]))
-                }
-                None => (self.face_value(vel, a, at), self.face_density(a, at)),
-            };
-            momentum += weight * rho * u;
-            mass += weight * rho;
+            let u = if interior { va[first + offset] } else { self.face_value(vel, a, at) };
+            if mass_weighted {
+                let rho = if interior {
+                    let f = first + offset;
+                    0.5 * (self.rho[f - s[a]] + self.rho[f])
+                } else {
+                    self.face_density(a, at)
+                };
+                value += weight * rho * u;
+                mass += weight * rho;
+            } else {
+                value += weight * u;
+            }
         }
-        if mass > 0.0 {
-            momentum / mass
+        if !mass_weighted {
+            value
+        } else if mass > 0.0 {
+            value / mass
         } else {
             0.0
         }
