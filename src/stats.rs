@@ -143,4 +143,43 @@ mod tests {
         assert!(window_stats(&d, Some(1e-3), None).unwrap_err().contains("no rows between"));
         std::fs::remove_dir_all(&d).unwrap();
     }
+
+    /// The columns added later are read when every row of the window has them: the depth
+    /// under the beam is averaged, the metal out is the last row's. A window with a row
+    /// resumed from an older checkpoint (NaN) or a file written before the columns has none.
+    #[test]
+    fn the_later_columns_are_read_when_the_window_has_them() {
+        let d = std::env::temp_dir().join(format!("keyhole-stats-later-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let row = |i: u64, at_beam: f64| crate::io::Metrics {
+            time_s: i as f64 * 1e-5,
+            step: 10 * i,
+            keyhole_depth_m: 5e-5,
+            keyhole_depth_at_beam_m: at_beam,
+            metal_outflow_m3: i as f64 * 1e-15,
+            ..Default::default()
+        };
+        let write = |rows: &[crate::io::Metrics], columns: usize| {
+            let mut text = crate::io::METRIC_COLUMNS[..columns].join(",") + "\n";
+            for m in rows {
+                text += &m.values()[..columns].iter().map(|v| format!("{v:.9e}")).collect::<Vec<_>>().join(",");
+                text += "\n";
+            }
+            std::fs::write(d.join("metrics.csv"), text).unwrap();
+        };
+        let full = crate::io::METRIC_COUNT;
+        write(&[row(0, f64::NAN), row(1, f64::NAN), row(2, 2e-5), row(3, 4e-5)], full);
+        let s = window_stats(&d, Some(2e-5), None).unwrap();
+        let at_beam = s.keyhole_depth_at_beam_m.unwrap();
+        assert!((at_beam.mean - 3e-5).abs() < 1e-15 && (at_beam.min, at_beam.max) == (2e-5, 4e-5));
+        assert_eq!(s.metal_outflow_m3, Some(3e-15));
+        // a window reaching back into the resumed rows has no depth under the beam
+        assert_eq!(window_stats(&d, Some(1e-5), None).unwrap().keyhole_depth_at_beam_m, None);
+        // a file from before the columns: neither, and the rest as before
+        write(&[row(0, 0.0), row(1, 0.0), row(2, 0.0)], crate::io::METRIC_COLUMNS_BEFORE_BEAM_DEPTH);
+        let s = window_stats(&d, None, None).unwrap();
+        assert_eq!((s.keyhole_depth_at_beam_m, s.metal_outflow_m3), (None, None));
+        assert!((s.keyhole_depth_m.mean - 5e-5).abs() < 1e-15);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
 }
