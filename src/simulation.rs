@@ -633,8 +633,13 @@ impl Simulation {
                 viscous_tolerance: c.solver.viscous_tolerance,
                 max_iterations: 200,
                 semi_lagrangian: c.flow.momentum_advection.is_semi_lagrangian(),
-                mass_weighted_departure: c.flow.momentum_advection == crate::case::MomentumAdvection::SemiLagrangianMass,
+                // the conservative transport falls back to the mass-weighted departure value
+                mass_weighted_departure: matches!(
+                    c.flow.momentum_advection,
+                    crate::case::MomentumAdvection::SemiLagrangianMass | crate::case::MomentumAdvection::Conservative
+                ),
                 harmonic_edge_viscosity: c.flow.face_viscosity == crate::case::FaceViscosity::Harmonic,
+                conservative_momentum: c.flow.momentum_advection == crate::case::MomentumAdvection::Conservative,
             };
             let mut f = crate::flow::ns::FlowSolver::new(&g, params, props);
             f.marangoni = c.physics.marangoni;
@@ -645,8 +650,10 @@ impl Simulation {
         let mut vof = Vof::new(&g, setup.scheme);
         vof.vapor_implicit = c.vof.vapor_mules == crate::case::VaporMules::Implicit;
         vof.sub_cycle_metal(c.time.max_courant, c.time.metal_sub_cycles as usize);
-        if c.physics.thermal && (flow.is_some() || prescribed.is_some()) {
-            // the energy moves with each phase's face volumes
+        let conservative = flow.is_some() && c.flow.momentum_advection == crate::case::MomentumAdvection::Conservative;
+        if (c.physics.thermal && (flow.is_some() || prescribed.is_some())) || conservative {
+            // the energy, and the conservative momentum transport, move with each phase's
+            // face volumes
             vof.track_face_volumes(&g);
         }
         let heat_source = if c.physics.flow && c.physics.thermal && c.physics.viscous_dissipation { g.zeros() } else { Vec::new() };
@@ -1247,6 +1254,89 @@ mod tests {
         let upwind = text.replace("momentum_advection = \"semi-lagrangian\"", "momentum_advection = \"upwind\"");
         let err = crate::case::load_str(&upwind, "upwind").expect_err("refused").to_string();
         assert!(err.contains("time.max_gas_courant") && err.contains("semi-lagrangian"), "{err}");
+    }
+
+    /// A Ti-6Al-4V drop (ρ about 2 800 times the argon's) launched at 1 m/s through argon at
+    /// rest in a closed periodic box, inviscid, without surface tension or gravity, for 40
+    /// steps at Courant 0.4 (the drop moves 16 cells): the relative change of the box's
+    /// x-momentum Σ ρ_f u V over the faces, and the metal's mean x-velocity before and after,
+    /// m/s. Both are measured from the end of the first step (the launch is not solenoidal;
+    /// the first projection makes it so).
+    fn translating_drop(advection: &str) -> (f64, f64, f64) {
+        let text = format!(
+            "title = \"drop\"\n[domain]\nsize = [3.2e-4, 1.6e-4, 1.6e-4]\ncell = 1e-5\nsubstrate_top = 0.0\n\
+             [boundaries]\nx_min = \"periodic\"\nx_max = \"periodic\"\ny_min = \"periodic\"\ny_max = \"periodic\"\n\
+             z_min = \"periodic\"\nz_max = \"periodic\"\n\
+             [time]\nend = 1.0\nmax_dt = 4e-6\nmax_courant = 0.6\n\
+             [[initial.region]]\nshape = \"sphere\"\ncenter = [8e-5, 8e-5, 8e-5]\nradius = 4.5e-5\nphase = \"metal\"\n\
+             [materials.metal]\nbase = \"Ti6Al4V\"\nviscosity = 1e-30\nsurface_tension = 0.0\n\
+             [materials.gas]\nbase = \"argon\"\nviscosity = 1e-30\n\
+             [flow]\nmomentum_advection = \"{advection}\"\n[vof]\nscheme = \"isoadvector\"\n\
+             [physics]\nthermal = false\nflow = true\ngravity = [0.0, 0.0, 0.0]\n[output]\nfields = false\nplots = false\n"
+        );
+        let mut sim = Simulation::new(crate::case::load_str(&text, "drop").unwrap());
+        let g = sim.setup.grid.clone();
+        // the x-faces inside the drop at 1 m/s, the rest at rest; the fluxes of that field
+        let low = |c: usize, i: usize| if i == 0 { c + (g.n[0] - 1) } else { c - 1 };
+        let metal = sim.state.metal.clone();
+        let area = g.cell * g.cell;
+        for k in 0..g.n[2] {
+            for j in 0..g.n[1] {
+                for i in 0..g.n[0] {
+                    let c = g.idx(i, j, k);
+                    let u = if 0.5 * (metal[low(c, i)] + metal[c]) > 0.5 { 1.0 } else { 0.0 };
+                    sim.state.velocity[0][c] = u;
+                    sim.state.flux[0][c] = u * area;
+                }
+            }
+        }
+        for field in [&mut sim.state.velocity[0], &mut sim.state.flux[0]] {
+            g.fill_periodic_halos(field);
+            g.copy_periodic_faces(field, 0);
+        }
+        sim.restart_phases();
+        let vol = g.cell_volume();
+        // (Σ ρ_f u V over the x-faces, kg m/s; the metal's mass-weighted mean u, m/s)
+        let momentum = |sim: &Simulation| {
+            let rho = sim.flow.as_ref().unwrap().density();
+            let (mut total, mut of_metal, mut metal) = (0.0, 0.0, 0.0);
+            for k in 0..g.n[2] {
+                for j in 0..g.n[1] {
+                    for i in 0..g.n[0] {
+                        let c = g.idx(i, j, k);
+                        let u = sim.state.velocity[0][c];
+                        total += 0.5 * (rho[low(c, i)] + rho[c]) * u * vol;
+                        let alpha = 0.5 * (sim.state.metal[low(c, i)] + sim.state.metal[c]);
+                        of_metal += alpha * u;
+                        metal += alpha;
+                    }
+                }
+            }
+            (total, of_metal / metal)
+        };
+        sim.advance(4e-6).expect("an isothermal step");
+        let (p1, u1) = momentum(&sim);
+        for _ in 1..40 {
+            sim.advance(4e-6).expect("an isothermal step");
+        }
+        let (p40, u40) = momentum(&sim);
+        (p40 / p1 - 1.0, u1, u40)
+    }
+
+    /// The conservative momentum transport moves momentum with the mass the phase advection
+    /// moves: a heavy drop crossing light gas keeps the box's momentum to 1e-3 (measured
+    /// +4.0e-4; what is left is isoAdvector's bounding, which moves metal without a flux) and
+    /// its own speed to 0.5 % (measured −0.05 %). The mass-weighted semi-Lagrangian advection
+    /// loses 1.0 % of the momentum and 1.3 % of the drop's speed in the same steps (its
+    /// departure values at the drop's edge take in the gas at rest).
+    #[test]
+    fn conservative_momentum_transport_keeps_a_drops_momentum() {
+        let (drift, u1, u40) = translating_drop("conservative");
+        assert!(drift.abs() < 1e-3, "momentum drift {drift:e}");
+        assert!((u40 / u1 - 1.0).abs() < 5e-3, "the metal's speed {u1} -> {u40} m/s");
+        let (drift_sl, u1_sl, u40_sl) = translating_drop("semi-lagrangian-mass");
+        assert!(drift_sl < -5e-3, "the semi-Lagrangian transport keeps the momentum too: {drift_sl:e}");
+        assert!(u40_sl / u1_sl - 1.0 < -5e-3, "{u1_sl} -> {u40_sl} m/s");
     }
 
     /// The energy advection above Courant 1 (sub-cycled): a uniform 1500 K carried with a

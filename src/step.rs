@@ -135,6 +135,12 @@ impl Simulation {
             s.clipped_volume[1] += self.comm.sum(self.last_vof.vapor_clipped);
             self.timers.add("advection", clock);
             self.advect_energy(dt);
+            // the momentum moves with the mass the advection moved (flow.momentum_advection =
+            // "conservative")
+            if let (Some(start), Some(faces)) = (&self.moving_before, &self.vof.face_volumes) {
+                let s = &self.state;
+                flow.set_phase_transport([&start.metal, &start.gas, &start.vapor], faces, &s.flux, dt);
+            }
             // (7) Properties (Eq. 1) from the new fractions and temperatures.
             self.update_flow_properties(&mut flow);
             let s = &mut self.state;

@@ -687,12 +687,19 @@ pub enum MomentumAdvection {
     /// Semi-Lagrangian with the departure point's velocity weighted by the face densities of
     /// its interpolation stencil (Σ w ρ u / Σ w ρ): the momentum carried, not the velocity.
     SemiLagrangianMass,
+    /// Flux-form upwind transport of the momentum ρu with the mass fluxes of the phase
+    /// advection itself (each phase's face volumes times its density): the momentum moves
+    /// with the mass that carries it (Rudman 1998; a consistent mass–momentum transport).
+    /// Where a control volume would send out more mass than it holds in the step (the
+    /// vapour beyond Courant 1), its face takes the mass-weighted semi-Lagrangian value.
+    Conservative,
 }
 
 impl MomentumAdvection {
-    /// Whether the advection is semi-Lagrangian (stable at any Courant number).
+    /// Whether the advection is semi-Lagrangian (stable at any Courant number), or falls
+    /// back to it where its own transport would not be (`Conservative`).
     pub fn is_semi_lagrangian(self) -> bool {
-        matches!(self, MomentumAdvection::SemiLagrangian | MomentumAdvection::SemiLagrangianMass)
+        matches!(self, MomentumAdvection::SemiLagrangian | MomentumAdvection::SemiLagrangianMass | MomentumAdvection::Conservative)
     }
 }
 

@@ -64,6 +64,11 @@ pub struct FlowParams {
     /// The shear stress's viscosity on a cell edge as the harmonic mean of the four cells
     /// around it (layers in series), in place of their arithmetic mean.
     pub harmonic_edge_viscosity: bool,
+    /// Flux-form transport of the momentum with the phase advection's mass fluxes
+    /// ([`FlowSolver::set_phase_transport`]), the semi-Lagrangian value (with
+    /// `semi_lagrangian`, `mass_weighted_departure`) where a control volume would send out
+    /// more mass than it holds.
+    pub conservative_momentum: bool,
 }
 
 /// Outcome of one flow step.
@@ -131,6 +136,17 @@ pub struct FlowSolver {
     open: [bool; 6],
     /// The step of the last pressure operator, s.
     dt: f64,
+    /// The mass fluxes of the step's phase advection, with `conservative_momentum`.
+    transport: Option<PhaseTransport>,
+}
+
+/// What the phase advection of a step moved, for the conservative momentum transport.
+struct PhaseTransport {
+    /// Density of each cell at the step start, kg/m³ (Eq. 1 with the start's fractions).
+    density_start: Vec<f64>,
+    /// Mass through each face during the step, kg (positive along +axis): each phase's
+    /// volume through the face times its density.
+    mass: [Vec<f64>; 3],
 }
 
 /// What evaporation gives the flow each step.
@@ -191,6 +207,7 @@ impl FlowSolver {
             closed,
             open,
             dt: 0.0,
+            transport: None,
             grid: pg,
             params,
             props,
@@ -207,6 +224,32 @@ impl FlowSolver {
         }
         self.grid.fill_zero_gradient_halos(&mut self.rho);
         self.grid.fill_zero_gradient_halos(&mut self.mu);
+    }
+
+    /// The mass the step's phase advection moved, for the conservative momentum transport
+    /// (`conservative_momentum`; call after the advection, before [`FlowSolver::step`]):
+    /// the fractions of the step start, each phase's volume through the faces (metal,
+    /// vapour; m³) and the volume fluxes the advection used (m³/s) over `dt` (s). The gas
+    /// takes the rest of each face's volume.
+    pub fn set_phase_transport(&mut self, start: [&[f64]; 3], face_volumes: &[[Vec<f64>; 3]; 2], flux: &[Vec<f64>; 3], dt: f64) {
+        if !self.params.conservative_momentum {
+            return;
+        }
+        let len = self.grid.len();
+        let t = self.transport.get_or_insert_with(|| PhaseTransport {
+            density_start: vec![0.0; len],
+            mass: [vec![0.0; len], vec![0.0; len], vec![0.0; len]],
+        });
+        let [rm, rg, rv] = self.props.density;
+        let [metal, gas, vapor] = start;
+        t.density_start.par_iter_mut().enumerate().for_each(|(c, rho)| *rho = metal[c] * rm + gas[c] * rg + vapor[c] * rv);
+        for a in 0..3 {
+            let (dm, dv, phi) = (&face_volumes[0][a], &face_volumes[1][a], &flux[a]);
+            t.mass[a].par_iter_mut().enumerate().for_each(|(f, m)| {
+                let total = phi[f] * dt;
+                *m = rm * dm[f] + rv * dv[f] + rg * (total - dm[f] - dv[f]);
+            });
+        }
     }
 
     /// The temperature-dependent properties of a run with the energy equation, after
@@ -757,6 +800,57 @@ impl FlowSolver {
         }
     }
 
+    /// Conservative transport of component `a` at its face `q` (field index `fc`, cells `l`
+    /// and `fc` on either side): the momentum per mass (m/s) its control volume (the half
+    /// cells on either side of the face) holds after the step's mass fluxes have carried
+    /// momentum through its six faces, first-order upwind,
+    ///
+    ///   u* = (m⁰ uⁿ + Σ_in M u_upwind − Σ_out M uⁿ) / (m⁰ + Σ_in M − Σ_out M),
+    ///
+    /// with m⁰ = ρ⁰_f V the volume's mass at the step start and M the mass through each of
+    /// its faces: along `a` the mean of the two a-faces of the cell it crosses, across `a`
+    /// the mean of the two cells' faces it halves. Their sum is the mean of the two cells'
+    /// mass balances, so the volume's mass moves exactly as the phase advection moved the
+    /// cells' (Rudman 1998; Arrufat et al. 2021). `None` where the volume would send out more
+    /// mass than it holds (the update would no longer be a mean of the velocities carried).
+    fn conservative_value(&self, vel: &[Vec<f64>; 3], a: usize, q: [isize; 3], fc: usize, l: usize) -> Option<f64> {
+        let t = self.transport.as_ref()?;
+        let g = &self.grid;
+        let (n, h) = (g.n, g.cell);
+        let vol = h * h * h;
+        let u0 = vel[a][fc];
+        let m0 = 0.5 * (t.density_start[l] + t.density_start[fc]) * vol;
+        if m0 <= 0.0 {
+            return None;
+        }
+        let shifted = |b: usize, by: isize| {
+            let mut p = q;
+            p[b] += by;
+            p
+        };
+        let (mut momentum, mut mass, mut out) = (m0 * u0, m0, 0.0);
+        for b in 0..3 {
+            if n[b] == 1 {
+                continue; // a flat axis: what leaves through one face comes back through the other
+            }
+            let mb = &t.mass[b];
+            // mass into the volume through its low face and out through its high face, kg
+            let (m_lo, m_hi) = if b == a {
+                let (lo, hi) = (self.cell_index(shifted(a, -1)), self.cell_index(shifted(a, 1)));
+                (0.5 * (mb[lo] + mb[fc]), 0.5 * (mb[fc] + mb[hi]))
+            } else {
+                let (l_hi, r_hi) = (self.cell_index(shifted_cell(q, a, b)), self.cell_index(shifted(b, 1)));
+                (0.5 * (mb[l] + mb[fc]), 0.5 * (mb[l_hi] + mb[r_hi]))
+            };
+            let u_lo = if m_lo > 0.0 { self.face_value(vel, a, shifted(b, -1)) } else { u0 };
+            let u_hi = if m_hi < 0.0 { self.face_value(vel, a, shifted(b, 1)) } else { u0 };
+            momentum += m_lo * u_lo - m_hi * u_hi;
+            mass += m_lo - m_hi;
+            out += m_hi.max(0.0) + (-m_lo).max(0.0);
+        }
+        (out <= m0 && mass > 0.0).then(|| momentum / mass)
+    }
+
     /// Viscosity of the shear stress on a cell edge from the four cells around it, Pa s:
     /// their mean, or with `harmonic_edge_viscosity` their harmonic mean (the stress across
     /// layers in series, exact for an interface along the edge).
@@ -885,8 +979,11 @@ impl FlowSolver {
                             // SAFETY: entry c belongs to plane kk, written by this task only.
                             unsafe { *arr.at(c) = (mu_lo * h) as f32 };
                         }
-                        let carried = if this.params.semi_lagrangian {
-                            this.departure_value(vel, a, [f[0] as isize, f[1] as isize, f[2] as isize], l, fc, dt)
+                        let q = [f[0] as isize, f[1] as isize, f[2] as isize];
+                        let carried = if let Some(v) = this.conservative_value(vel, a, q, fc, l) {
+                            v
+                        } else if this.params.semi_lagrangian {
+                            this.departure_value(vel, a, q, l, fc, dt)
                         } else {
                             u - dt * adv
                         };
@@ -933,7 +1030,13 @@ impl FlowSolver {
                     // this task only (couplings are stored on the low side of each cell).
                     let mut diag = (rho_f + this.darcy_density(l, r, dt)) * vol / dt;
                     unsafe {
-                        let carried = if this.params.semi_lagrangian { this.departure_value(vel, a, q, l, fc, dt) } else { u - dt * adv };
+                        let carried = if let Some(v) = this.conservative_value(vel, a, q, fc, l) {
+                            v
+                        } else if this.params.semi_lagrangian {
+                            this.departure_value(vel, a, q, l, fc, dt)
+                        } else {
+                            u - dt * adv
+                        };
                         *pr.at(c) = rho_f * vol / dt * carried + vol * this.darcy_target(a, l, r);
                         *pxx.at(c) = carried;
                     }
@@ -1327,6 +1430,15 @@ fn marangoni_face(metal: &[f64], sigma: &[f64], c: usize, l: usize, a: usize, s:
     tangential * mag * weight
 }
 
+/// The cell on the low side (along `a`) of face `q`, one step up along `b`, as signed
+/// indices.
+fn shifted_cell(q: [isize; 3], a: usize, b: usize) -> [isize; 3] {
+    let mut p = q;
+    p[a] -= 1;
+    p[b] += 1;
+    p
+}
+
 fn face_max(g: &Grid, v: &[f64], k: usize) -> f64 {
     let mut m: f64 = 0.0;
     for j in 0..=g.n[1] {
@@ -1353,6 +1465,7 @@ mod tests {
             semi_lagrangian: false,
             mass_weighted_departure: false,
             harmonic_edge_viscosity: false,
+            conservative_momentum: false,
         }
     }
 
