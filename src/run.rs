@@ -139,6 +139,11 @@ pub struct RunSummary {
     /// the flow is solved.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub flow_iterations: Option<FlowIterations>,
+    /// With flow.momentum_advection = "conservative": the momentum updates of faces of
+    /// metal (start density above 1 % of the metal's) by the conservative transport and by
+    /// its semi-Lagrangian fallback, in this run (from its start or its resume).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub conservative_momentum_faces: Option<[u64; 2]>,
     /// The MULES sub-steps' rows of cells worked and skipped in this run (from its start or
     /// its resume): the rows without the phase are left out (vof::mules).
     pub mules_rows: crate::vof::MulesRows,
@@ -530,6 +535,7 @@ pub fn run(setup: Setup, opts: &RunOptions) -> Result<RunSummary, RunError> {
             .flow
             .as_ref()
             .map(|_| FlowIterations { viscous: sim.flow_times.viscous_iterations, pressure: sim.flow_times.pressure_iterations }),
+        conservative_momentum_faces: sim.flow.as_ref().filter(|f| f.params.conservative_momentum).map(|f| f.conservative_faces()),
         enthalpy_iterations: sim.totals.enthalpy_iterations,
         step_retries: sim.totals.retries,
         step_retry_causes: sim.totals.retry_causes,

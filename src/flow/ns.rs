@@ -138,6 +138,8 @@ pub struct FlowSolver {
     dt: f64,
     /// The mass fluxes of the step's phase advection, with `conservative_momentum`.
     transport: Option<PhaseTransport>,
+    /// The faces of metal that took the conservative transport and that fell back, so far.
+    momentum_faces: [std::sync::atomic::AtomicU64; 2],
 }
 
 /// What the phase advection of a step moved, for the conservative momentum transport.
@@ -208,6 +210,7 @@ impl FlowSolver {
             open,
             dt: 0.0,
             transport: None,
+            momentum_faces: Default::default(),
             grid: pg,
             params,
             props,
@@ -811,9 +814,13 @@ impl FlowSolver {
     /// its faces: along `a` the mean of the two a-faces of the cell it crosses, across `a`
     /// the mean of the two cells' faces it halves. Their sum is the mean of the two cells'
     /// mass balances, so the volume's mass moves exactly as the phase advection moved the
-    /// cells' (Rudman 1998; Arrufat et al. 2021). `None` where the volume would send out more
-    /// mass than it holds (the update would no longer be a mean of the velocities carried).
-    fn conservative_value(&self, vel: &[Vec<f64>; 3], a: usize, q: [isize; 3], fc: usize, l: usize) -> Option<f64> {
+    /// cells' (Rudman 1998; Arrufat et al., Computers & Fluids 2021). `None` where the
+    /// volume would send out more mass than it holds (the update would no longer be a mean of
+    /// the velocities carried).
+    ///
+    /// `counts` tallies the faces of metal (start density above 1 % of the metal's) that
+    /// took the transport and that did not.
+    fn conservative_value(&self, vel: &[Vec<f64>; 3], a: usize, q: [isize; 3], fc: usize, l: usize, counts: &mut [u64; 2]) -> Option<f64> {
         let t = self.transport.as_ref()?;
         let g = &self.grid;
         let (n, h) = (g.n, g.cell);
@@ -848,7 +855,17 @@ impl FlowSolver {
             mass += m_lo - m_hi;
             out += m_hi.max(0.0) + (-m_lo).max(0.0);
         }
-        (out <= m0 && mass > 0.0).then(|| momentum / mass)
+        let carried = (out <= m0 && mass > 0.0).then(|| momentum / mass);
+        if m0 > 0.01 * self.props.density[0] * vol {
+            counts[usize::from(carried.is_none())] += 1;
+        }
+        carried
+    }
+
+    /// The faces of metal that took the conservative momentum transport and that fell back
+    /// to the semi-Lagrangian value, since the solver was made (`conservative_momentum`).
+    pub fn conservative_faces(&self) -> [u64; 2] {
+        [0, 1].map(|i| self.momentum_faces[i].load(std::sync::atomic::Ordering::Relaxed))
     }
 
     /// Viscosity of the shear stress on a cell edge from the four cells around it, Pa s:
@@ -926,6 +943,7 @@ impl FlowSolver {
         let vel: &[Vec<f64>; 3] = velocity;
         (0..cg.n[2]).into_par_iter().for_each(|kk| {
             let (pd, px, py, pz, pr, pxx) = ptr;
+            let mut counts = [0u64; 2];
             for jj in 0..cg.n[1] {
                 for ii in 0..cg.n[0] {
                     let (f, fc, left, l) = this.component_face(a, off, [ii, jj, kk]);
@@ -980,7 +998,7 @@ impl FlowSolver {
                             unsafe { *arr.at(c) = (mu_lo * h) as f32 };
                         }
                         let q = [f[0] as isize, f[1] as isize, f[2] as isize];
-                        let carried = if let Some(v) = this.conservative_value(vel, a, q, fc, l) {
+                        let carried = if let Some(v) = this.conservative_value(vel, a, q, fc, l, &mut counts) {
                             v
                         } else if this.params.semi_lagrangian {
                             this.departure_value(vel, a, q, l, fc, dt)
@@ -1030,7 +1048,7 @@ impl FlowSolver {
                     // this task only (couplings are stored on the low side of each cell).
                     let mut diag = (rho_f + this.darcy_density(l, r, dt)) * vol / dt;
                     unsafe {
-                        let carried = if let Some(v) = this.conservative_value(vel, a, q, fc, l) {
+                        let carried = if let Some(v) = this.conservative_value(vel, a, q, fc, l, &mut counts) {
                             v
                         } else if this.params.semi_lagrangian {
                             this.departure_value(vel, a, q, l, fc, dt)
@@ -1093,6 +1111,11 @@ impl FlowSolver {
                         }
                     }
                     unsafe { *pd.at(c) = diag as f32 };
+                }
+            }
+            if counts != [0, 0] {
+                for (total, n) in this.momentum_faces.iter().zip(counts) {
+                    total.fetch_add(n, std::sync::atomic::Ordering::Relaxed);
                 }
             }
         });
