@@ -1325,7 +1325,8 @@ mod tests {
 
     /// The conservative momentum transport moves momentum with the mass the phase advection
     /// moves: a heavy drop crossing light gas keeps the box's momentum to 1e-3 (measured
-    /// +4.0e-4; what is left is isoAdvector's bounding, which moves metal without a flux) and
+    /// +4.0e-4, in jumps at a few steps; isoAdvector's bounding, which moves metal without a
+    /// flux, is the likely source, not isolated) and
     /// its own speed to 0.5 % (measured −0.05 %). The mass-weighted semi-Lagrangian advection
     /// loses 1.0 % of the momentum and 1.3 % of the drop's speed in the same steps (its
     /// departure values at the drop's edge take in the gas at rest).
